@@ -1,0 +1,25 @@
+<!-- Data collection: simulator + driver between random goals + a rosbag of every topic. -->
+<launch>
+  <arg name="seed" default="1"/>
+  <arg name="duration" default="300.0"/>
+  <arg name="out_dir" default="/tmp/ssma_collect"/>
+  <arg name="camera" default="true"/>
+  <arg name="record" default="true"/>
+
+  <include file="$(dirname)/sim.launch">
+    <arg name="seed" value="$(arg seed)"/>
+    <arg name="camera" value="$(arg camera)"/>
+    <arg name="stop_after" value="$(arg duration)"/>
+    <arg name="ground_truth_dir" value="$(arg out_dir)/ground_truth"/>
+    <arg name="stats_file" value="$(arg out_dir)/sim_stats.json"/>
+    <arg name="spawn" value="random"/>
+  </include>
+
+  <node pkg="ssma_sim" type="driver_node.py" name="driver" output="screen">
+    <rosparam command="load" file="$(dirname)/../config/driver.yaml"/>
+    <param name="seed" value="$(arg seed)"/>
+  </node>
+
+  <node if="$(arg record)" pkg="rosbag" type="record" name="record"
+        args="-a --lz4 -O $(arg out_dir)/collect.bag"/>
+</launch>

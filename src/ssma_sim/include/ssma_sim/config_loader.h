@@ -1,0 +1,29 @@
+// Reads the simulator's configuration from YAML (the files in config/, or the node's
+// parameters converted to YAML) into the core Config structs, validating each key.
+#pragma once
+
+#include <yaml-cpp/yaml.h>
+
+#include <stdexcept>
+#include <string>
+
+#include "ssma_sim/simulator.h"
+
+namespace ssma_sim {
+
+/// A malformed or out-of-range parameter; what() starts with the key's full name.
+class ConfigError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Overrides the defaults of SimulatorConfig with `root`, laid out as the sim node's
+/// private namespace: sim keys at the top, `world/`, `vehicle/`, `sensors/` and the
+/// `terrain_types` list. Throws ConfigError naming the first bad key.
+SimulatorConfig loadSimulatorConfig(const YAML::Node& root);
+
+/// The same from the files of a config directory (terrain.yaml, world.yaml, vehicle.yaml,
+/// sensors.yaml, sim.yaml), merged as launch/sim.launch merges them.
+SimulatorConfig loadSimulatorConfigDir(const std::string& config_dir);
+
+}  // namespace ssma_sim

@@ -1,0 +1,309 @@
+#include "ssma_sim/config_loader.h"
+
+#include <cmath>
+#include <functional>
+#include <set>
+
+namespace ssma_sim {
+
+namespace {
+
+/// Reads the keys of one YAML map into struct fields; remembers which it knew so
+/// that a misspelt key is reported instead of silently ignored.
+class Reader {
+ public:
+  Reader(const YAML::Node& node, std::string prefix) : node_(node), prefix_(std::move(prefix)) {
+    if (node_ && !node_.IsMap()) throw ConfigError(prefix_ + ": expected a map of parameters");
+  }
+
+  void number(const std::string& key, double* v, double lo, double hi) {
+    known_.insert(key);
+    if (!node_ || !node_[key]) return;
+    double x;
+    try {
+      x = node_[key].as<double>();
+    } catch (const YAML::Exception&) {
+      throw ConfigError(name(key) + ": expected a number, got '" + text(key) + "'");
+    }
+    if (!std::isfinite(x) || x < lo || x > hi)
+      throw ConfigError(name(key) + ": " + text(key) + " is outside [" + fmt(lo) + ", " + fmt(hi) + "]");
+    *v = x;
+  }
+  void positive(const std::string& key, double* v, double hi = 1e9) { number(key, v, 1e-9, hi); }
+  void integer(const std::string& key, int* v, int lo, int hi) {
+    double d = *v;
+    number(key, &d, lo, hi);
+    if (d != std::floor(d)) throw ConfigError(name(key) + ": expected an integer, got '" + text(key) + "'");
+    *v = static_cast<int>(d);
+  }
+  void seed(const std::string& key, uint64_t* v) {
+    double d = static_cast<double>(*v);
+    number(key, &d, 0, 9.0e15);
+    if (d != std::floor(d)) throw ConfigError(name(key) + ": expected a non-negative integer");
+    *v = static_cast<uint64_t>(d);
+  }
+  void boolean(const std::string& key, bool* v) {
+    known_.insert(key);
+    if (!node_ || !node_[key]) return;
+    try {
+      *v = node_[key].as<bool>();
+    } catch (const YAML::Exception&) {
+      throw ConfigError(name(key) + ": expected true or false, got '" + text(key) + "'");
+    }
+  }
+  void string(const std::string& key, std::string* v, const std::set<std::string>& allowed = {}) {
+    known_.insert(key);
+    if (!node_ || !node_[key]) return;
+    if (!node_[key].IsScalar()) throw ConfigError(name(key) + ": expected a string");
+    const std::string s = node_[key].as<std::string>();
+    if (!allowed.empty() && !allowed.count(s)) {
+      std::string list;
+      for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+      throw ConfigError(name(key) + ": '" + s + "' is not one of " + list);
+    }
+    *v = s;
+  }
+  void range(const std::string& key, Range* r, double lo, double hi) {
+    known_.insert(key);
+    if (!node_ || !node_[key]) throw ConfigError(name(key) + ": missing (expected [min, max])");
+    const YAML::Node n = node_[key];
+    if (!n.IsSequence() || n.size() != 2) throw ConfigError(name(key) + ": expected [min, max]");
+    try {
+      r->min = n[0].as<double>();
+      r->max = n[1].as<double>();
+    } catch (const YAML::Exception&) {
+      throw ConfigError(name(key) + ": expected two numbers");
+    }
+    if (!(r->min <= r->max) || r->min < lo || r->max > hi)
+      throw ConfigError(name(key) + ": [" + fmt(r->min) + ", " + fmt(r->max) + "] must satisfy " + fmt(lo) +
+                        " <= min <= max <= " + fmt(hi));
+  }
+  void color(const std::string& key, Eigen::Vector3f* c) {
+    known_.insert(key);
+    if (!node_ || !node_[key]) return;
+    const YAML::Node n = node_[key];
+    if (!n.IsSequence() || n.size() != 3) throw ConfigError(name(key) + ": expected [r, g, b] in [0, 1]");
+    for (int i = 0; i < 3; ++i) {
+      double x;
+      try {
+        x = n[i].as<double>();
+      } catch (const YAML::Exception&) {
+        throw ConfigError(name(key) + ": expected [r, g, b] in [0, 1]");
+      }
+      if (!(x >= 0.0 && x <= 1.0)) throw ConfigError(name(key) + ": expected [r, g, b] in [0, 1]");
+      (*c)[i] = static_cast<float>(x);
+    }
+  }
+  YAML::Node child(const std::string& key) {
+    known_.insert(key);
+    return node_ ? node_[key] : YAML::Node();
+  }
+  /// Rejects keys nobody asked for (a typo in a YAML file would otherwise do nothing).
+  void rejectUnknown() const {
+    if (!node_) return;
+    for (const auto& kv : node_) {
+      const std::string k = kv.first.as<std::string>();
+      if (!known_.count(k)) throw ConfigError(name(k) + ": unknown parameter");
+    }
+  }
+  std::string name(const std::string& key) const { return prefix_.empty() ? key : prefix_ + "/" + key; }
+
+ private:
+  std::string text(const std::string& key) const {
+    const YAML::Node n = node_[key];
+    return n.IsScalar() ? n.Scalar() : "<" + std::string(n.IsSequence() ? "list" : "map") + ">";
+  }
+  static std::string fmt(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof(buf), "%g", v);
+    return buf;
+  }
+  YAML::Node node_;
+  std::string prefix_;
+  std::set<std::string> known_;
+};
+
+int patternId(const std::string& s) {
+  static const char* names[] = {"asphalt", "grass", "gravel", "sand", "mud", "snow"};
+  for (int i = 0; i < 6; ++i)
+    if (s == names[i]) return i;
+  return -1;
+}
+
+std::vector<TerrainType> readTerrainTypes(const YAML::Node& list) {
+  if (!list || !list.IsSequence() || list.size() == 0)
+    throw ConfigError("terrain_types: expected a non-empty list of terrain types");
+  std::vector<TerrainType> types;
+  std::set<std::string> names;
+  for (size_t i = 0; i < list.size(); ++i) {
+    const std::string prefix = "terrain_types[" + std::to_string(i) + "]";
+    Reader r(list[i], prefix);
+    TerrainType t;
+    r.string("name", &t.name);
+    if (t.name.empty()) throw ConfigError(prefix + "/name: missing");
+    if (!names.insert(t.name).second) throw ConfigError(prefix + "/name: '" + t.name + "' appears twice");
+    std::string mobility;
+    r.string("mobility", &mobility, {"low", "medium", "high"});
+    if (mobility.empty()) throw ConfigError(prefix + "/mobility: missing (low, medium or high)");
+    t.mobility = mobility == "low" ? Mobility::Low : (mobility == "medium" ? Mobility::Medium : Mobility::High);
+    r.range("friction", &t.friction, 0.01, 2.0);
+    r.range("roughness_granularity", &t.roughness_granularity, 1e-4, 2.0);
+    r.range("roughness_amplitude", &t.roughness_amplitude, 0.0, 0.5);
+    r.range("sinkage", &t.sinkage, 0.0, 0.3);
+    r.range("rolling_resistance", &t.rolling_resistance, 0.0, 1.0);
+    Reader look(r.child("look"), prefix + "/look");
+    std::string pattern = "asphalt";
+    look.string("pattern", &pattern, {"asphalt", "grass", "gravel", "sand", "mud", "snow"});
+    t.look.pattern = patternId(pattern);
+    look.color("base_color", &t.look.base_color);
+    look.color("secondary_color", &t.look.secondary_color);
+    look.positive("pattern_scale", &t.look.pattern_scale, 100.0);
+    look.rejectUnknown();
+    r.rejectUnknown();
+    types.push_back(t);
+  }
+  return types;
+}
+
+}  // namespace
+
+SimulatorConfig loadSimulatorConfig(const YAML::Node& root) {
+  SimulatorConfig c;
+  Reader top(root, "");
+  SimConfig& s = c.sim;
+  top.positive("physics_rate", &s.physics_rate, 5000.0);
+  top.positive("clock_rate", &s.clock_rate, 5000.0);
+  top.number("real_time_factor", &s.real_time_factor, 0.0, 1000.0);
+  top.boolean("publish_ground_truth_tf", &s.publish_ground_truth_tf);
+  top.number("stop_after", &s.stop_after, 0.0, 1e7);
+  top.string("spawn", &s.spawn, {"origin", "random"});
+
+  Reader w(top.child("world"), "world");
+  WorldConfig& wc = c.world;
+  w.seed("seed", &wc.seed);
+  w.positive("size_x", &wc.size_x, 2000.0);
+  w.positive("size_y", &wc.size_y, 2000.0);
+  w.number("resolution", &wc.resolution, 0.05, 2.0);
+  w.number("hill_amplitude", &wc.hill_amplitude, 0.0, 50.0);
+  w.positive("hill_wavelength", &wc.hill_wavelength, 1000.0);
+  w.integer("steep_mounds", &wc.steep_mounds, 0, 1000);
+  w.number("mound_height", &wc.mound_height, 0.0, 50.0);
+  w.number("mound_slope_deg", &wc.mound_slope_deg, 1.0, 80.0);
+  w.integer("patches", &wc.patches, 1, 10000);
+  w.number("patch_warp", &wc.patch_warp, 0.0, 100.0);
+  w.number("flat_spawn_radius", &wc.flat_spawn_radius, 0.0, 100.0);
+  w.integer("trees", &wc.trees, 0, 100000);
+  w.integer("rocks", &wc.rocks, 0, 100000);
+  w.string("single_type", &wc.single_type);
+  w.rejectUnknown();
+  if (wc.size_x / wc.resolution > 8000 || wc.size_y / wc.resolution > 8000)
+    throw ConfigError("world/resolution: the grid would exceed 8000 samples a side");
+
+  c.terrain_types = readTerrainTypes(top.child("terrain_types"));
+
+  Reader v(top.child("vehicle"), "vehicle");
+  VehicleConfig& vc = c.vehicle;
+  v.positive("length", &vc.length, 10.0);
+  v.positive("width", &vc.width, 10.0);
+  v.positive("height", &vc.height, 10.0);
+  v.positive("mass", &vc.mass, 1e5);
+  v.positive("body_height", &vc.body_height, 5.0);
+  v.positive("ground_clearance", &vc.ground_clearance, 2.0);
+  v.positive("wheelbase", &vc.wheelbase, 10.0);
+  v.positive("track", &vc.track, 10.0);
+  v.positive("wheel_radius", &vc.wheel_radius, 2.0);
+  v.positive("wheel_width", &vc.wheel_width, 2.0);
+  v.positive("wheel_inertia", &vc.wheel_inertia, 100.0);
+  v.positive("suspension_stiffness", &vc.suspension_stiffness, 1e7);
+  v.number("suspension_damping", &vc.suspension_damping, 0.0, 1e6);
+  v.positive("suspension_travel", &vc.suspension_travel, 1.0);
+  v.positive("motor_max_torque", &vc.motor_max_torque, 1e4);
+  v.positive("motor_base_speed", &vc.motor_base_speed, 1e5);
+  v.positive("motor_max_speed", &vc.motor_max_speed, 1e5);
+  v.positive("gear_ratio", &vc.gear_ratio, 1000.0);
+  v.number("driveline_efficiency", &vc.driveline_efficiency, 0.05, 1.0);
+  v.positive("motor_torque_constant", &vc.motor_torque_constant, 100.0);
+  v.number("motor_no_load_current", &vc.motor_no_load_current, 0.0, 1000.0);
+  v.number("motor_resistance", &vc.motor_resistance, 0.0, 100.0);
+  v.positive("battery_voltage", &vc.battery_voltage, 2000.0);
+  v.number("battery_resistance", &vc.battery_resistance, 0.0, 100.0);
+  v.number("brake_max_torque", &vc.brake_max_torque, 0.0, 1e5);
+  v.number("max_steering_angle", &vc.max_steering_angle, 0.01, 1.2);
+  v.positive("steering_rate", &vc.steering_rate, 100.0);
+  v.positive("max_speed", &vc.max_speed, 100.0);
+  v.number("speed_kp", &vc.speed_kp, 0.0, 100.0);
+  v.positive("speed_ki", &vc.speed_ki, 100.0);
+  v.positive("tire_longitudinal_stiffness", &vc.tire_longitudinal_stiffness, 1000.0);
+  v.positive("tire_lateral_stiffness", &vc.tire_lateral_stiffness, 1000.0);
+  v.positive("tire_contact_length", &vc.tire_contact_length, 2.0);
+  v.positive("command_timeout", &vc.command_timeout, 60.0);
+  v.rejectUnknown();
+  if (vc.motor_base_speed >= vc.motor_max_speed)
+    throw ConfigError("vehicle/motor_base_speed: must be below vehicle/motor_max_speed");
+  if (vc.mass * 9.81 / (4 * vc.suspension_stiffness) > 0.9 * vc.suspension_travel)
+    throw ConfigError("vehicle/suspension_stiffness: too soft, the vehicle would rest on its bump stops");
+
+  Reader sen(top.child("sensors"), "sensors");
+  SensorConfig& sc = c.sensors;
+  sen.positive("state_rate", &sc.state_rate, 5000.0);
+  sen.positive("odom_rate", &sc.odom_rate, 5000.0);
+  Reader imu(sen.child("imu"), "sensors/imu");
+  imu.positive("rate", &sc.imu.rate, 5000.0);
+  imu.number("accel_noise", &sc.imu.accel_noise, 0.0, 100.0);
+  imu.number("gyro_noise", &sc.imu.gyro_noise, 0.0, 100.0);
+  imu.number("accel_bias", &sc.imu.accel_bias, 0.0, 100.0);
+  imu.number("gyro_bias", &sc.imu.gyro_bias, 0.0, 100.0);
+  imu.number("accel_bias_walk", &sc.imu.accel_bias_walk, 0.0, 100.0);
+  imu.number("gyro_bias_walk", &sc.imu.gyro_bias_walk, 0.0, 100.0);
+  imu.number("mount_x", &sc.imu.mount_x, -5.0, 5.0);
+  imu.number("mount_y", &sc.imu.mount_y, -5.0, 5.0);
+  imu.number("mount_z", &sc.imu.mount_z, -5.0, 5.0);
+  imu.rejectUnknown();
+  Reader gps(sen.child("gps"), "sensors/gps");
+  gps.positive("rate", &sc.gps.rate, 1000.0);
+  gps.number("noise", &sc.gps.noise, 0.0, 1000.0);
+  gps.number("latitude", &sc.gps.latitude, -89.0, 89.0);
+  gps.number("longitude", &sc.gps.longitude, -180.0, 180.0);
+  gps.number("altitude", &sc.gps.altitude, -1000.0, 10000.0);
+  gps.rejectUnknown();
+  Reader cam(sen.child("camera"), "sensors/camera");
+  CameraConfig& cc = sc.camera;
+  cam.boolean("enabled", &cc.enabled);
+  cam.integer("width", &cc.width, 16, 4096);
+  cam.integer("height", &cc.height, 16, 4096);
+  cam.number("horizontal_fov_deg", &cc.horizontal_fov_deg, 10.0, 170.0);
+  cam.positive("rate", &cc.rate, 1000.0);
+  cam.number("mount_x", &cc.mount_x, -5.0, 5.0);
+  cam.number("mount_y", &cc.mount_y, -5.0, 5.0);
+  cam.number("mount_z", &cc.mount_z, -5.0, 5.0);
+  cam.number("view_start_ahead_of_bumper", &cc.view_start_ahead_of_bumper, 0.0, 100.0);
+  cam.positive("near_clip", &cc.near_clip, 10.0);
+  cam.positive("far_clip", &cc.far_clip, 10000.0);
+  cam.rejectUnknown();
+  sen.rejectUnknown();
+  for (const auto& [key, rate] : {std::pair<const char*, double>{"sensors/imu/rate", sc.imu.rate},
+                                  {"sensors/state_rate", sc.state_rate},
+                                  {"sensors/camera/rate", cc.rate},
+                                  {"clock_rate", s.clock_rate}}) {
+    if (rate > s.physics_rate) throw ConfigError(std::string(key) + ": must not exceed physics_rate");
+  }
+  return c;
+}
+
+SimulatorConfig loadSimulatorConfigDir(const std::string& dir) {
+  auto load = [&](const std::string& file) {
+    try {
+      return YAML::LoadFile(dir + "/" + file);
+    } catch (const YAML::Exception& e) {
+      throw ConfigError(dir + "/" + file + ": " + e.what());
+    }
+  };
+  YAML::Node root = load("sim.yaml");
+  root["world"] = load("world.yaml");
+  root["vehicle"] = load("vehicle.yaml");
+  root["sensors"] = load("sensors.yaml");
+  root["terrain_types"] = load("terrain.yaml")["terrain_types"];
+  return loadSimulatorConfig(root);
+}
+
+}  // namespace ssma_sim
