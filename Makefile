@@ -22,7 +22,7 @@ test: setup
 	@scripts/run_tests.sh
 
 bench: setup
-	@scripts/ssma bench $(ARGS)
+	@scripts/bench.sh $(ARGS)
 
 clean:
 	rm -rf build devel

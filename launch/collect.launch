@@ -1,6 +1,7 @@
 <!-- Data collection: simulator + driver between random goals + a rosbag of every topic. -->
 <launch>
   <arg name="seed" default="1"/>
+  <arg name="real_time_factor" default="0.0"/>
   <arg name="duration" default="300.0"/>
   <arg name="out_dir" default="/tmp/ssma_collect"/>
   <arg name="camera" default="true"/>
@@ -8,6 +9,7 @@
 
   <include file="$(dirname)/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
+    <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     <arg name="camera" value="$(arg camera)"/>
     <arg name="stop_after" value="$(arg duration)"/>
     <arg name="ground_truth_dir" value="$(arg out_dir)/ground_truth"/>

@@ -1,6 +1,7 @@
 <!-- The default headless scenario (grows with later issues): collection run + rviz snapshots. -->
 <launch>
   <arg name="seed" default="1"/>
+  <arg name="real_time_factor" default="0.0"/>
   <arg name="duration" default="300.0"/>
   <arg name="out_dir" default="/tmp/ssma_scenario"/>
   <arg name="snapshot_times" default="[20.0, 150.0, 290.0]"/>
@@ -8,6 +9,7 @@
 
   <include file="$(dirname)/collect.launch">
     <arg name="seed" value="$(arg seed)"/>
+    <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     <arg name="duration" value="$(arg duration)"/>
     <arg name="out_dir" value="$(arg out_dir)"/>
   </include>

@@ -46,8 +46,8 @@ catkin_install_python(PROGRAMS nodes/driver_node.py DESTINATION ${CATKIN_PACKAGE
 
 if(CATKIN_ENABLE_TESTING)
   catkin_add_gtest(test_ssma_sim_core test/test_world.cpp test/test_vehicle.cpp test/test_config.cpp)
-  target_link_libraries(test_ssma_sim_core ssma_sim_core)
+  target_link_libraries(test_ssma_sim_core ssma_sim_core gtest_main)
   target_compile_definitions(test_ssma_sim_core PRIVATE SSMA_CONFIG_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../config")
   catkin_add_gtest(test_ssma_sim_render test/test_camera_renderer.cpp)
-  target_link_libraries(test_ssma_sim_render ssma_sim_core)
+  target_link_libraries(test_ssma_sim_render ssma_sim_core gtest_main)
 endif()

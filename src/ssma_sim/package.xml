@@ -20,6 +20,7 @@
   <build_depend>eigen</build_depend>
   <build_depend>yaml-cpp</build_depend>
   <exec_depend>rospy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <test_depend>rostest</test_depend>
   <test_depend>gtest</test_depend>
 </package>

@@ -78,6 +78,7 @@ SimNode::SimNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
   odom_pub_ = nh.advertise<nav_msgs::Odometry>("ground_truth/odom", 50);
   terrain_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("ground_truth/terrain", 1, true);
   terrain_type_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("ground_truth/terrain_type", 1, true);
+  terrain_display_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("ground_truth/terrain_display", 1, true);
   marker_pub_ = nh.advertise<visualization_msgs::Marker>("vehicle/marker", 2);
   diag_pub_ = nh.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   drive_sub_ = nh.subscribe("cmd_drive", 10, &SimNode::onDriveCommand, this, ros::TransportHints().tcpNoDelay());
@@ -149,6 +150,10 @@ void SimNode::publishStatic() {
   terrain_pub_.publish(grid);
   grid.data = w.typeGrid();
   terrain_type_pub_.publish(grid);
+  // For rviz's costmap colour scheme: low red-ish, medium mid, high blue-ish, obstacles lethal.
+  grid.data = w.classGrid();
+  for (int8_t& v : grid.data) v = v == 0 ? 90 : (v == 1 ? 50 : (v == 2 ? 10 : 100));
+  terrain_display_pub_.publish(grid);
 }
 
 void SimNode::publishImu() {
@@ -248,9 +253,9 @@ void SimNode::publishOdom() {
     mk.scale.x = vc.length;
     mk.scale.y = vc.width;
     mk.scale.z = vc.body_height;
-    mk.color.r = 0.1f;
-    mk.color.g = 0.3f;
-    mk.color.b = 0.9f;
+    mk.color.r = 1.0f;
+    mk.color.g = 0.5f;
+    mk.color.b = 0.0f;
     mk.color.a = 1.0f;
     marker_pub_.publish(mk);
   }

@@ -44,7 +44,7 @@ class SimNode {
   std::unique_ptr<TerrainRenderer> renderer_;
   std::string ground_truth_dir_, stats_file_;
   ros::Publisher clock_pub_, imu_pub_, state_pub_, gps_pub_, image_pub_, info_pub_, odom_pub_;
-  ros::Publisher terrain_pub_, terrain_type_pub_, marker_pub_, diag_pub_;
+  ros::Publisher terrain_pub_, terrain_type_pub_, terrain_display_pub_, marker_pub_, diag_pub_;
   ros::Subscriber drive_sub_, twist_sub_;
   ros::ServiceServer reset_srv_;
   tf2_ros::TransformBroadcaster tf_;

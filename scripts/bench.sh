@@ -1,0 +1,6 @@
+#!/usr/bin/env bash
+# Runs every benchmark script of the workspace and prints their figures.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+[[ "${1:-}" == "-h" || "${1:-}" == "--help" ]] && { sed -n '2p' "$0"; exit 0; }
+"$root/scripts/bench_sim.sh" "$@"

@@ -1,0 +1,1 @@
+"""SSMA evaluation: run summaries, stuck detection, rviz snapshots and the `ssma` CLI."""

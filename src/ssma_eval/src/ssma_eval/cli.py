@@ -1,0 +1,49 @@
+"""The ``ssma`` command line (``scripts/ssma`` runs ``python -m ssma_eval.cli``).
+
+A subcommand is a module with ``add_arguments(parser)`` and ``run(args) -> int``; adding
+one is one line in COMMANDS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import sys
+
+
+@dataclasses.dataclass(frozen=True)
+class Command:
+    name: str
+    module: str  #: defines add_arguments(parser) and run(args) -> exit status
+    help: str
+
+
+COMMANDS = (
+    Command("scenario", "ssma_eval.scenario", "run the headless scenario into results/"),
+    Command("summary", "ssma_eval.bag_summary", "summarize the simulated run in a bag"),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ssma", description="SSMA: self-supervised mobility assessment.")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for command in COMMANDS:
+        module = importlib.import_module(command.module)
+        sub = commands.add_parser(
+            command.name,
+            help=command.help,
+            description=(module.__doc__ or command.help).strip().splitlines()[0],
+        )
+        module.add_arguments(sub)
+        sub.set_defaults(run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,400 @@
+"""Run the headless SSMA scenario: simulator, driver, recording and rviz snapshots.
+
+``ssma scenario`` makes ``results/<YYYYmmdd-HHMMSS>-seed<N>/``, points ``results/latest``
+at it, runs ``launch/scenario.launch`` on a ROS master of its own on a free loopback
+port, shows the progress of sim time, and writes ``summary.json`` when the simulator
+ends the run (its ``stop_after``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import os
+import pathlib
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from xml.etree import ElementTree
+
+from ssma_eval.bag_summary import (
+    SummaryError,
+    read_stats,
+    recover_active_bag,
+    summarize_bag,
+)
+from ssma_eval.launch_runner import LaunchRunner
+from ssma_eval.paths import repo_root
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenarioConfig:
+    """One scenario run. Defaults here; the command line overrides them."""
+
+    seed: int = 1
+    duration: float = 300.0  #: s of sim time
+    snapshots: bool = True
+    #: s of sim time of the rviz snapshots, for a run of reference_duration; other
+    #: durations scale them
+    snapshot_times: tuple[float, ...] = (20.0, 150.0, 290.0)
+    reference_duration: float = 300.0
+    #: s of wall time for roslaunch, the world generation and rviz to start
+    startup_allowance: float = 180.0
+    #: the wall-clock timeout assumes the sim runs at least this fast
+    min_real_time_factor: float = 0.25
+    shutdown_grace: float = 30.0  #: s between SIGINT and SIGKILL of roslaunch
+    #: the sim's real-time factor while rviz takes snapshots (rviz cannot keep up with
+    #: an unthrottled sim); passed where the launch file has a real_time_factor argument
+    snapshot_real_time_factor: float = 4.0
+
+    def scaled_snapshot_times(self) -> list[float]:
+        scale = self.duration / self.reference_duration
+        return [round(t * scale, 3) for t in self.snapshot_times]
+
+    def wall_timeout(self) -> float:
+        return self.startup_allowance + self.duration / self.min_real_time_factor
+
+
+QUICK_DURATION = 60.0  # s of sim time of --quick
+
+
+def make_run_dir(results: pathlib.Path, seed: int, now: datetime.datetime) -> pathlib.Path:
+    """A new ``<YYYYmmdd-HHMMSS>-seed<N>`` folder in ``results`` (suffixed if taken)."""
+    results.mkdir(parents=True, exist_ok=True)
+    base = f"{now:%Y%m%d-%H%M%S}-seed{seed}"
+    for n in range(1, 1000):
+        run_dir = results / (base if n == 1 else f"{base}-{n}")
+        try:
+            run_dir.mkdir()
+        except FileExistsError:
+            continue
+        return run_dir
+    raise RuntimeError(f"too many runs named {base} in {results}")
+
+
+def point_latest(results: pathlib.Path, run_dir: pathlib.Path) -> pathlib.Path:
+    """Point ``results/latest`` at ``run_dir`` with a relative link, replaced atomically."""
+    latest = results / "latest"
+    tmp = results / f".latest-{os.getpid()}"
+    tmp.unlink(missing_ok=True)
+    tmp.symlink_to(os.path.relpath(run_dir, results))
+    os.replace(tmp, latest)
+    return latest
+
+
+def free_port() -> int:
+    """A TCP port free on the loopback interface now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def ros_environment(port: int, run_dir: pathlib.Path) -> dict[str, str]:
+    """The environment of a run: its own master on loopback, its logs in the run."""
+    env = dict(os.environ)
+    env.update(
+        ROS_MASTER_URI=f"http://127.0.0.1:{port}",
+        ROS_IP="127.0.0.1",
+        ROS_HOSTNAME="127.0.0.1",
+        ROS_LOG_DIR=str(run_dir / "logs"),
+    )
+    return env
+
+
+def launch_arguments(launch_file: pathlib.Path) -> set[str]:
+    """Names of the arguments a launch file declares at its top level."""
+    try:
+        root = ElementTree.parse(launch_file).getroot()
+    except (OSError, ElementTree.ParseError) as error:
+        raise RuntimeError(f"cannot read {launch_file}: {error}") from error
+    return {arg.get("name") for arg in root.findall("arg")}
+
+
+def launch_command(
+    launch_file: pathlib.Path, declared: set[str], port: int, run_dir: pathlib.Path, config: ScenarioConfig
+) -> list[str]:
+    """The roslaunch command line of a run; ``declared`` are the launch file's arguments."""
+    times = ", ".join(str(t) for t in config.scaled_snapshot_times())
+    command = [
+        "roslaunch",
+        "-p",
+        str(port),
+        str(launch_file),
+        f"seed:={config.seed}",
+        f"duration:={config.duration}",
+        f"out_dir:={run_dir}",
+        f"snapshot_times:=[{times}]",
+        f"snapshots:={'true' if config.snapshots else 'false'}",
+    ]
+    if config.snapshots and "real_time_factor" in declared:
+        command.append(f"real_time_factor:={config.snapshot_real_time_factor}")
+    return command
+
+
+def _interrupt(signum, frame) -> None:
+    """SIGTERM ends a scenario the way Ctrl-C does: the run is stopped, not orphaned."""
+    raise KeyboardInterrupt
+
+
+class ClockWatcher:
+    """Latest /clock of the run, read by an anonymous rospy node in this process."""
+
+    def __init__(self, env: dict[str, str]):
+        self._env = env
+        self._lock = threading.Lock()
+        self._sim_time = 0.0
+        self._started = False
+
+    @property
+    def sim_time(self) -> float:
+        with self._lock:
+            return self._sim_time
+
+    def try_start(self) -> bool:
+        """Starts the node once the run's master answers; False while it does not."""
+        if self._started:
+            return True
+        import rosgraph
+        import rospy
+        from rosgraph_msgs.msg import Clock
+
+        for key in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOSTNAME"):
+            os.environ[key] = self._env[key]
+        try:
+            rosgraph.Master("/ssma_scenario", master_uri=self._env["ROS_MASTER_URI"]).getPid()
+        except OSError:
+            return False
+        rospy.init_node("ssma_scenario", anonymous=True, disable_signals=True, disable_rosout=True)
+        rospy.Subscriber("/clock", Clock, self._on_clock, queue_size=1)
+        self._started = True
+        return True
+
+    def _on_clock(self, msg) -> None:
+        with self._lock:
+            self._sim_time = msg.clock.to_sec()
+
+    def stop(self) -> None:
+        if self._started:
+            import rospy
+
+            rospy.signal_shutdown("scenario finished")
+
+
+class Progress:
+    """Sim time against the duration: a tqdm bar on a terminal, a line each 10% else."""
+
+    def __init__(self, duration: float):
+        self._duration = duration
+        self._wall_start = time.monotonic()
+        self._next_line = 0.1
+        self._bar = None
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(
+                total=duration,
+                unit="sim s",
+                bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s{postfix}",
+            )
+
+    def update(self, sim_time: float) -> None:
+        done = min(sim_time, self._duration)
+        wall = time.monotonic() - self._wall_start
+        if self._bar is not None:
+            self._bar.n = done
+            self._bar.set_postfix_str(f"{sim_time / wall:.2f}x real time" if wall > 0 else "")
+        elif done >= self._next_line * self._duration:
+            print(
+                f"ssma scenario: {done:.0f}/{self._duration:.0f} s of sim time",
+                file=sys.stderr,
+            )
+            while self._next_line * self._duration <= done:
+                self._next_line += 0.1
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def git_state(root: pathlib.Path) -> dict:
+    """The commit the run was made from, and whether tracked files differed from it."""
+
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(
+                ["git", "-C", str(root), *args],
+                capture_output=True,
+                text=True,
+                timeout=20,
+                check=True,
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip()
+
+    commit = git("rev-parse", "HEAD")
+    status = git("status", "--porcelain", "--untracked-files=no") if commit else None
+    return {"git_commit": commit, "git_dirty": None if status is None else bool(status)}
+
+
+def summarize_run(root: pathlib.Path, run_dir: pathlib.Path) -> tuple[dict | None, str | None]:
+    """The bag summary of a finished run, or None and why not."""
+    bag = run_dir / "collect.bag"
+    active = run_dir / "collect.bag.active"
+    stats = run_dir / "sim_stats.json"
+    try:
+        if not bag.exists() and active.exists():
+            recover_active_bag(active)
+        summary = summarize_bag(bag, root / "config" / "vehicle.yaml", stats if stats.is_file() else None)
+    except SummaryError as error:
+        return None, str(error)
+    return summary["sim"], None
+
+
+def run_scenario(
+    config: ScenarioConfig,
+    results: pathlib.Path | None = None,
+    timeout: float | None = None,
+) -> int:
+    root = repo_root()
+    results = (results or root / "results").resolve()
+    run_dir = make_run_dir(results, config.seed, datetime.datetime.now())
+    point_latest(results, run_dir)
+    port = free_port()
+    env = ros_environment(port, run_dir)
+    launch_file = root / "launch" / "scenario.launch"
+    runner = LaunchRunner(
+        launch_command(launch_file, launch_arguments(launch_file), port, run_dir, config),
+        env,
+        run_dir / "roslaunch.log",
+        timeout if timeout is not None else config.wall_timeout(),
+        config.shutdown_grace,
+    )
+    print(f"ssma scenario: seed {config.seed}, {config.duration:g} s of sim time -> {run_dir}")
+    print(f"ssma scenario: roslaunch on port {port}, log {run_dir / 'roslaunch.log'}")
+    started = datetime.datetime.now().isoformat(timespec="seconds")
+    clock = ClockWatcher(env)
+    progress = Progress(config.duration)
+
+    def tick() -> None:
+        nonlocal clock
+        if clock is None:
+            return
+        try:
+            if clock.try_start():
+                progress.update(clock.sim_time)
+        except Exception as error:  # the progress display must never end the run
+            print(f"ssma scenario: no progress display: {error}", file=sys.stderr)
+            clock = None
+
+    interrupted = False
+    previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
+    runner.start()
+    try:
+        result = runner.wait(tick)
+    except KeyboardInterrupt:
+        interrupted = True
+        print("\nssma scenario: interrupted; stopping the run", file=sys.stderr)
+        # A second Ctrl-C must not leave roslaunch running without us.
+        previous_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            runner.stop()
+        finally:
+            signal.signal(signal.SIGINT, previous_sigint)
+        result = runner.result()
+    except BaseException:
+        runner.stop()
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous_sigterm)
+        progress.close()
+        if clock is not None:
+            clock.stop()
+
+    sim, error = summarize_run(root, run_dir)
+    stats_path = run_dir / "sim_stats.json"
+    try:
+        sim_stats = read_stats(stats_path) if stats_path.is_file() else None
+    except SummaryError as stats_error:
+        sim_stats, error = None, error or str(stats_error)
+    snapshots = sorted(p.name for p in (run_dir / "snapshots").glob("*.png"))
+    summary = {
+        "sim": sim,
+        "seed": config.seed,
+        "duration_s": config.duration,
+        **git_state(root),
+        "sim_stats": sim_stats,
+        "snapshots": snapshots,
+        "run": {
+            "started": started,
+            "roslaunch_returncode": result.returncode,
+            "timed_out": result.timed_out,
+            "interrupted": interrupted,
+            "wall_time_s": round(result.wall_time_s, 1),
+            "error": error,
+        },
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+    print(json.dumps(sim, indent=2) if sim is not None else f"ssma scenario: {error}")
+    if result.timed_out:
+        print(f"ssma scenario: the run took longer than {runner.timeout:.0f} s and was stopped")
+    if sim_stats is None:
+        print("ssma scenario: the simulator wrote no stats (did it crash? see roslaunch.log)")
+    print(f"ssma scenario: results in {run_dir} ({results / 'latest'})")
+    if interrupted:
+        return 130
+    ok = sim is not None and not result.timed_out and result.returncode == 0
+    return 0 if ok else 1
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    defaults = ScenarioConfig()
+    parser.add_argument("--seed", type=int, default=defaults.seed, help="world and driver seed")
+    length = parser.add_mutually_exclusive_group()
+    length.add_argument(
+        "--duration",
+        type=float,
+        default=defaults.duration,
+        metavar="S",
+        help=f"seconds of sim time (default {defaults.duration:g})",
+    )
+    length.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"{QUICK_DURATION:g} s of sim time, snapshot times scaled to match",
+    )
+    parser.add_argument(
+        "--out",
+        type=pathlib.Path,
+        metavar="DIR",
+        help="folder of the run folders and of 'latest' (default: the repository's results/)",
+    )
+    parser.add_argument("--no-snapshots", action="store_true", help="no rviz snapshots")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        metavar="S",
+        help=f"wall-clock limit of the run (default: startup allowance + duration / {defaults.min_real_time_factor:g})",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.quick and args.duration <= 0:
+        print("ssma scenario: --duration must be > 0", file=sys.stderr)
+        return 2
+    config = ScenarioConfig(
+        seed=args.seed,
+        duration=QUICK_DURATION if args.quick else args.duration,
+        snapshots=not args.no_snapshots,
+    )
+    try:
+        return run_scenario(config, args.out, args.timeout)
+    except RuntimeError as error:
+        print(f"ssma scenario: {error}", file=sys.stderr)
+        return 2

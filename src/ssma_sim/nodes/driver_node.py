@@ -1,0 +1,159 @@
+#!/usr/bin/env python3
+"""Drives the simulated vehicle between random goals for data collection.
+
+Subscribes ground_truth/odom; publishes cmd_drive at ~rate Hz of sim time, driver/goal
+and diagnostics; calls sim/reset_vehicle (random pose) when the driver gives up too
+often. The behaviour is ssma_sim.driver.RandomGoalDriver; its parameters come from the
+private namespace (config/driver.yaml), the world and vehicle limits from the sim's.
+"""
+
+import dataclasses
+import math
+import sys
+import time
+
+import rospy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry
+from ssma_sim.driver import (
+    SIM_PARAMS,
+    DriverConfig,
+    DriverNodeConfig,
+    DriverState,
+    RandomGoalDriver,
+    node_configs,
+)
+from ssma_sim.params import ConfigError
+
+from ssma_msgs.msg import DriveCommand as DriveCommandMsg
+from ssma_msgs.srv import ResetVehicle
+
+
+def read_configs() -> tuple[DriverNodeConfig, DriverConfig]:
+    """Both configs from rosparam; a ConfigError names the offending parameter."""
+    sim = {name: rospy.get_param(name) for name in SIM_PARAMS.values() if rospy.has_param(name)}
+    return node_configs(rospy.get_param("~", {}), sim)
+
+
+class DriverNode:
+    """Feeds ground truth to the driver and its commands to the vehicle."""
+
+    def __init__(self, config: DriverNodeConfig, driver_config: DriverConfig):
+        self._config = config
+        self._driver_config = driver_config
+        self._driver = RandomGoalDriver(driver_config)
+        self._odom = None
+        self._last_goal = None
+        self._last_goal_stamp = -math.inf
+        self._last_diagnostics = -math.inf
+        self._last_tick = -math.inf
+        self._cmd_pub = rospy.Publisher("cmd_drive", DriveCommandMsg, queue_size=1)
+        self._goal_pub = rospy.Publisher("driver/goal", PointStamped, queue_size=1, latch=True)
+        self._diag_pub = rospy.Publisher("diagnostics", DiagnosticArray, queue_size=1)
+        self._reset = rospy.ServiceProxy("sim/reset_vehicle", ResetVehicle)
+        rospy.Subscriber("ground_truth/odom", Odometry, self._on_odom, queue_size=1)
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self._odom = msg
+
+    def spin(self) -> None:
+        rate = rospy.Rate(self._config.rate)
+        while not rospy.is_shutdown():
+            self._tick()
+            try:
+                rate.sleep()
+            except rospy.ROSTimeMovedBackwardsException:
+                pass  # _tick starts the driver over
+            except rospy.ROSInterruptException:
+                break
+
+    def _start_over(self) -> None:
+        rospy.logwarn("driver: sim time jumped back: the driver starts over")
+        self._driver = RandomGoalDriver(self._driver_config)
+        self._last_goal_stamp = self._last_diagnostics = -math.inf
+
+    def _tick(self) -> None:
+        odom = self._odom
+        if odom is None:
+            if rospy.get_time() > 5.0:  # the simulator's first odometry takes a moment
+                rospy.logwarn_throttle(5.0, "driver: no ground_truth/odom yet")
+            return
+        now = rospy.Time.now()
+        if now.to_sec() < self._last_tick:
+            self._start_over()
+        self._last_tick = now.to_sec()
+        p, q = odom.pose.pose.position, odom.pose.pose.orientation
+        yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+        out = self._driver.step(now.to_sec(), p.x, p.y, yaw, odom.twist.twist.linear.x)
+        if out.want_reset:
+            self._reset_vehicle()
+        c = out.command
+        msg = DriveCommandMsg(
+            mode=int(c.mode),
+            speed=c.speed,
+            steering_angle=c.steering_angle,
+            accelerator=c.accelerator,
+            direction=c.direction,
+            brake=c.brake,
+        )
+        msg.header.stamp = now
+        msg.header.frame_id = "base_link"
+        self._cmd_pub.publish(msg)
+        # Re-sent each second so that a late rviz or rosbag still sees the goal.
+        if out.goal is not None and (out.goal != self._last_goal or now.to_sec() - self._last_goal_stamp >= 1.0):
+            goal = PointStamped()
+            goal.header.stamp = now
+            goal.header.frame_id = "map"
+            goal.point.x, goal.point.y = out.goal
+            self._goal_pub.publish(goal)
+            self._last_goal, self._last_goal_stamp = out.goal, now.to_sec()
+        if now.to_sec() - self._last_diagnostics >= 1.0:
+            self._publish_diagnostics(now, out.state)
+            self._last_diagnostics = now.to_sec()
+
+    def _reset_vehicle(self) -> None:
+        rospy.logwarn(
+            "driver: gave up %d times in a row: resetting the vehicle",
+            self._driver_config.resets_after_giveups,
+        )
+        try:
+            self._reset.wait_for_service(timeout=self._config.reset_timeout)
+            response = self._reset(random=True, x=0.0, y=0.0, yaw=0.0)
+            success, message = response.success, response.message
+        except (rospy.ROSException, rospy.ServiceException) as error:
+            success, message = False, str(error)
+        if success:
+            rospy.loginfo("driver: vehicle reset to (%.1f, %.1f)", response.x, response.y)
+        else:
+            rospy.logerr("driver: sim/reset_vehicle failed: %s", message)
+        self._driver.on_reset(rospy.get_time(), success)
+
+    def _publish_diagnostics(self, now: rospy.Time, state: DriverState) -> None:
+        stats = dataclasses.asdict(self._driver.stats)
+        status = DiagnosticStatus(name="driver", hardware_id="ssma_sim", message=state.value)
+        status.level = DiagnosticStatus.OK if state is DriverState.DRIVE else DiagnosticStatus.WARN
+        status.values = [KeyValue(key="state", value=state.value)]
+        status.values += [KeyValue(key=k, value=str(v)) for k, v in stats.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = now
+        self._diag_pub.publish(array)
+
+
+def main() -> int:
+    rospy.init_node("driver")
+    while not rospy.is_shutdown() and rospy.Time.now().is_zero():
+        time.sleep(0.05)  # wall time: sim time does not run before /clock does
+    if rospy.is_shutdown():
+        return 0
+    try:
+        config, driver_config = read_configs()
+    except ConfigError as error:
+        rospy.logfatal("driver: parameter %s: %s", error.key, error.reason)
+        return 1
+    DriverNode(config, driver_config).spin()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

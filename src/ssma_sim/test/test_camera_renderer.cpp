@@ -1,0 +1,548 @@
+// Tests of CameraModel (pure maths) and TerrainRenderer (headless EGL). The renderer
+// tests skip when no EGL display can be created at all.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <array>
+#include <cmath>
+#include <cstdlib>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "ssma_sim/camera_model.h"
+#include "ssma_sim/terrain_renderer.h"
+#include "ssma_sim/world.h"
+
+namespace ssma_sim {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+// ---------------------------------------------------------------- CameraModel
+
+TEST(CameraModelTest, IntrinsicsFromHorizontalFov) {
+  CameraConfig c;
+  c.width = 320;
+  c.height = 240;
+  c.horizontal_fov_deg = 60.0;
+  const CameraModel cam(c, 0.9, 0.35);
+  EXPECT_NEAR(cam.fx(), 160.0 / std::tan(30.0 * kDeg), 1e-9);
+  EXPECT_DOUBLE_EQ(cam.fy(), cam.fx());
+  EXPECT_DOUBLE_EQ(cam.cx(), 160.0);
+  EXPECT_DOUBLE_EQ(cam.cy(), 120.0);
+  const Eigen::Matrix3d K = cam.K();
+  EXPECT_DOUBLE_EQ(K(0, 0), cam.fx());
+  EXPECT_DOUBLE_EQ(K(1, 1), cam.fy());
+  EXPECT_DOUBLE_EQ(K(0, 2), 160.0);
+  EXPECT_DOUBLE_EQ(K(1, 2), 120.0);
+  EXPECT_DOUBLE_EQ(K(2, 2), 1.0);
+  EXPECT_DOUBLE_EQ(K(0, 1), 0.0);
+  EXPECT_DOUBLE_EQ(K(1, 0), 0.0);
+  EXPECT_DOUBLE_EQ(K(2, 0), 0.0);
+  EXPECT_DOUBLE_EQ(K(2, 1), 0.0);
+}
+
+TEST(CameraModelTest, LinkToOpticalIsTheRosConvention) {
+  const Eigen::Isometry3d t = CameraModel::linkToOptical();
+  // Optical z (forward) is link x, optical x (right) is link -y, optical y (down) is -z.
+  EXPECT_TRUE((t.linear() * Eigen::Vector3d::UnitZ()).isApprox(Eigen::Vector3d::UnitX()));
+  EXPECT_TRUE((t.linear() * Eigen::Vector3d::UnitX()).isApprox(-Eigen::Vector3d::UnitY()));
+  EXPECT_TRUE((t.linear() * Eigen::Vector3d::UnitY()).isApprox(-Eigen::Vector3d::UnitZ()));
+  EXPECT_NEAR(t.linear().determinant(), 1.0, 1e-12);
+  EXPECT_TRUE(t.translation().isZero());
+}
+
+TEST(CameraModelTest, BaseToCameraLinkTiltsDown) {
+  CameraConfig c;
+  c.mount_x = 0.6;
+  c.mount_y = 0.1;
+  c.mount_z = 0.8;
+  const CameraModel cam(c, 0.9, 0.35);
+  const Eigen::Isometry3d t = cam.baseToCameraLink();
+  EXPECT_TRUE(t.translation().isApprox(Eigen::Vector3d(0.6, 0.1, 0.8)));
+  ASSERT_GT(cam.pitch(), 0.0);
+  const Eigen::Vector3d forward = t.linear() * Eigen::Vector3d::UnitX();
+  EXPECT_NEAR(forward.z(), -std::sin(cam.pitch()), 1e-12);  // positive pitch looks down
+  EXPECT_NEAR(forward.y(), 0.0, 1e-12);
+}
+
+// The ray through the bottom edge of the image must meet flat ground exactly
+// view_start_ahead_of_bumper in front of the bumper.
+TEST(CameraModelTest, PitchPutsBottomEdgeOnGroundAtViewStart) {
+  struct Case { int w, h; double hfov, mount_x, mount_z, view_start, bumper_x, base_height; };
+  const Case cases[] = {{320, 240, 60, 0.60, 0.80, 2.0, 0.9, 0.35},
+                        {640, 480, 90, 0.20, 1.20, 3.0, 1.1, 0.50},
+                        {400, 300, 45, 0.00, 0.50, 1.0, 0.4, 0.20}};
+  for (const Case& k : cases) {
+    CameraConfig c;
+    c.width = k.w;
+    c.height = k.h;
+    c.horizontal_fov_deg = k.hfov;
+    c.mount_x = k.mount_x;
+    c.mount_z = k.mount_z;
+    c.view_start_ahead_of_bumper = k.view_start;
+    const CameraModel cam(c, k.bumper_x, k.base_height);
+    const double d = k.bumper_x - k.mount_x + k.view_start, h = k.base_height + k.mount_z;
+    EXPECT_NEAR(cam.pitch(), std::atan2(h, d) - std::atan(0.5 * k.h / cam.fy()), 1e-12);
+    // Bottom edge of the image, centre column: v = height in pixel coordinates.
+    const Eigen::Vector3d ray_opt((k.w * 0.5 - cam.cx()) / cam.fx(), (k.h - cam.cy()) / cam.fy(), 1.0);
+    const Eigen::Isometry3d base_opt = cam.baseToCameraLink() * CameraModel::linkToOptical();
+    const Eigen::Vector3d o = base_opt.translation(), dir = base_opt.linear() * ray_opt;
+    ASSERT_LT(dir.z(), 0.0);
+    const double s = (-k.base_height - o.z()) / dir.z();  // ground lies at z = -base_height
+    const Eigen::Vector3d hit = o + s * dir;
+    EXPECT_NEAR(hit.x(), k.bumper_x + k.view_start, 1e-9);
+    EXPECT_NEAR(hit.y(), 0.0, 1e-9);
+  }
+}
+
+// ---------------------------------------------------------------- helpers
+
+TerrainType makeType(int pattern, Eigen::Vector3f base, Eigen::Vector3f second, double scale,
+                     double sinkage = 0.0) {
+  TerrainType t;
+  t.name = "type" + std::to_string(pattern);
+  t.look.pattern = pattern;
+  t.look.base_color = base;
+  t.look.secondary_color = second;
+  t.look.pattern_scale = scale;
+  t.sinkage = {0.0, sinkage};
+  return t;
+}
+
+// The six looks of config/terrain.yaml, in pattern order 0..5.
+std::vector<TerrainType> sixTypes() {
+  return {makeType(0, {0.18f, 0.18f, 0.19f}, {0.30f, 0.30f, 0.31f}, 0.03),
+          makeType(1, {0.30f, 0.42f, 0.12f}, {0.50f, 0.48f, 0.20f}, 0.25),
+          makeType(2, {0.45f, 0.43f, 0.40f}, {0.28f, 0.27f, 0.25f}, 0.06),
+          makeType(3, {0.55f, 0.42f, 0.28f}, {0.45f, 0.34f, 0.22f}, 0.4),
+          makeType(4, {0.23f, 0.16f, 0.09f}, {0.12f, 0.08f, 0.05f}, 0.8, 0.08),
+          makeType(5, {0.88f, 0.90f, 0.95f}, {0.70f, 0.75f, 0.85f}, 1.2, 0.07)};
+}
+
+// Flat (or gently hilly) square world centred on the origin, one patch per type, every
+// sample of type `fill`.
+World makeWorld(double size, double res, std::vector<TerrainType> types, int fill = 0, bool hills = false) {
+  World w;
+  w.resolution = res;
+  w.nx = w.ny = static_cast<int>(std::lround(size / res)) + 1;
+  w.origin_x = w.origin_y = -0.5 * size;
+  w.types = std::move(types);
+  for (size_t t = 0; t < w.types.size(); ++t) {
+    w.patches.push_back(Patch());
+    w.patches.back().type = static_cast<int>(t);
+  }
+  w.heights.assign(size_t(w.nx) * w.ny, 0.0f);
+  w.patch_of.assign(w.heights.size(), static_cast<uint16_t>(fill));
+  if (hills) {
+    for (int iy = 0; iy < w.ny; ++iy) {
+      for (int ix = 0; ix < w.nx; ++ix) {
+        const double x = w.origin_x + ix * res, y = w.origin_y + iy * res;
+        w.heights[size_t(iy) * w.nx + ix] = float(1.5 * std::sin(x / 9.0) * std::cos(y / 11.0));
+      }
+    }
+  }
+  w.lighting.sun_direction = Eigen::Vector3f(0.0f, 0.0f, 1.0f);  // out of every test view
+  return w;
+}
+
+// Camera pose in the map: link frame at `eye`, yawed, pitched down by `pitch`, rolled.
+Eigen::Isometry3d pose(Eigen::Vector3d eye, double yaw, double pitch, double roll = 0.0) {
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.translation() = eye;
+  t.linear() = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
+                Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()))
+                   .toRotationMatrix();
+  return t * CameraModel::linkToOptical();
+}
+
+CameraModel testCamera(int w = 320, int h = 240) {
+  CameraConfig c;
+  c.width = w;
+  c.height = h;
+  return CameraModel(c, 0.9, 0.35);
+}
+
+// nullptr (and the test skips) only when no EGL display exists at all; any other
+// failure (shader compile, framebuffer) propagates and fails the test.
+std::unique_ptr<TerrainRenderer> makeRenderer(const World& w, const CameraModel& cam) {
+  try {
+    return std::make_unique<TerrainRenderer>(w, cam);
+  } catch (const std::runtime_error& e) {
+    if (std::string(e.what()).find("no EGL display") != std::string::npos) return nullptr;
+    throw;
+  }
+}
+
+#define MAKE_RENDERER_OR_SKIP(var, world, cam)                     \
+  auto var = makeRenderer(world, cam);                             \
+  if (!var) GTEST_SKIP() << "no EGL display on this machine";
+
+double lum(const std::vector<uint8_t>& img, int w, int x, int y) {
+  const uint8_t* p = &img[(size_t(y) * w + x) * 3];
+  return 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
+}
+
+// ---------------------------------------------------------------- renderer
+
+TEST(TerrainRendererTest, SizeAndDeterminism) {
+  const World w = makeWorld(40.0, 0.25, sixTypes(), 1, true);
+  const CameraModel cam = testCamera();
+  MAKE_RENDERER_OR_SKIP(r, w, cam);
+  const Eigen::Isometry3d t = pose({-5, 1, 2.0}, 0.3, 10 * kDeg);
+  std::vector<uint8_t> a, b, c;
+  r->render(t, &a);
+  r->render(t, &b);
+  ASSERT_EQ(a.size(), size_t(320) * 240 * 3);
+  EXPECT_TRUE(a == b) << "same pose must give identical bytes";
+  r->render(pose({-4, 1, 2.0}, 0.5, 10 * kDeg), &c);
+  ASSERT_EQ(c.size(), a.size());
+  size_t changed = 0;
+  for (size_t i = 0; i < a.size(); ++i) changed += a[i] != c[i];
+  EXPECT_GT(changed, a.size() / 4) << "a different pose must give a different image";
+  EXPECT_GT(r->lastTriangleCount(), 0);
+}
+
+TEST(TerrainRendererTest, OtherImageSize) {
+  const World w = makeWorld(20.0, 0.25, sixTypes(), 3);
+  const CameraModel cam = testCamera(200, 150);
+  MAKE_RENDERER_OR_SKIP(r, w, cam);
+  std::vector<uint8_t> a;
+  r->render(pose({0, 0, 1.5}, 0, 5 * kDeg), &a);
+  EXPECT_EQ(a.size(), size_t(200) * 150 * 3);
+}
+
+// A level camera sees the sky gradient in its top rows, exactly as the intrinsics say.
+TEST(TerrainRendererTest, SkyInTopRowsWhenLevel) {
+  const World w = makeWorld(20.0, 0.25, sixTypes(), 4);
+  const CameraModel cam = testCamera();
+  MAKE_RENDERER_OR_SKIP(r, w, cam);
+  const Eigen::Isometry3d t = pose({0, 0, 1.5}, 0.0, 0.0);
+  std::vector<uint8_t> img;
+  r->render(t, &img);
+  const Lighting& l = w.lighting;
+  auto finish = [](double c) { return c <= 0.8 ? c : 0.8 + 0.2 * (1.0 - std::exp(-(c - 0.8) * 5.0)); };
+  for (int v : {0, 10, 40}) {
+    const Eigen::Vector3d ray((160 - cam.cx()) / cam.fx(), (v - cam.cy()) / cam.fy(), 1.0);
+    const Eigen::Vector3d dir = (t.linear() * ray).normalized();
+    const double e = std::clamp(dir.z(), 0.0, 1.0), s = 1.0 - std::pow(1.0 - e, 3.0);
+    for (int ch = 0; ch < 3; ++ch) {
+      const double expect = 255.0 * finish(l.sky_horizon[ch] + s * (l.sky_zenith[ch] - l.sky_horizon[ch]));
+      EXPECT_NEAR(img[(size_t(v) * 320 + 160) * 3 + ch], expect, 2.5) << "row " << v << " channel " << ch;
+    }
+  }
+  // The top rows are bluish sky, the bottom rows dark mud.
+  double top = 0, bottom = 0;
+  for (int x = 0; x < 320; ++x) top += lum(img, 320, x, 2), bottom += lum(img, 320, x, 237);
+  EXPECT_GT(top / 320, bottom / 320 + 60);
+  EXPECT_GT(img[(2 * 320 + 5) * 3 + 2], img[(2 * 320 + 5) * 3 + 0] + 20);
+}
+
+// Centroids of the connected bright blobs of an image (4-connected, >= min_px pixels).
+std::vector<Eigen::Vector3d> blobs(const std::vector<uint8_t>& img, int w, int h, int min_px) {
+  std::vector<int> label(size_t(w) * h, -1);
+  std::vector<Eigen::Vector3d> out;  // (u, v, pixel count)
+  auto bright = [&](int i) { return img[size_t(i) * 3] > 215; };  // the sky's red stays below
+  for (int start = 0; start < w * h; ++start) {
+    if (label[start] >= 0 || !bright(start)) continue;
+    std::vector<int> stack = {start};
+    label[start] = 1;
+    double su = 0, sv = 0, n = 0;
+    while (!stack.empty()) {
+      const int i = stack.back();
+      stack.pop_back();
+      su += i % w, sv += i / w, n += 1;
+      const int x = i % w, y = i / w;
+      const int nb[4][2] = {{x - 1, y}, {x + 1, y}, {x, y - 1}, {x, y + 1}};
+      for (const auto& q : nb) {
+        if (q[0] < 0 || q[1] < 0 || q[0] >= w || q[1] >= h) continue;
+        const int k = q[1] * w + q[0];
+        if (label[k] < 0 && bright(k)) label[k] = 1, stack.push_back(k);
+      }
+    }
+    if (n >= min_px) out.emplace_back(su / n, sv / n, n);
+  }
+  return out;
+}
+
+// A grid of small bright squares on black flat ground must show up where K * T * X
+// says, with pixel centres at integer (u, v). Two checks: every pixel whose centre ray
+// (cast here on the CPU) hits a mark is bright and every other one dark, and each
+// blob's centroid lies near the projected mark centre (a blob's centroid is quantised
+// by its pixels, so only the mean error over all blobs is held tight).
+TEST(TerrainRendererTest, ProjectionMatchesPinholeModel) {
+  std::vector<TerrainType> types = {makeType(3, {0.01f, 0.01f, 0.01f}, {0.01f, 0.01f, 0.01f}, 1.0),
+                                    makeType(3, {1.0f, 1.0f, 1.0f}, {1.0f, 1.0f, 1.0f}, 1.0)};
+  World w = makeWorld(20.0, 0.1, types, 0);
+  w.lighting.fog_distance = 1e4f;
+  // Marks of 2 x 2 samples every metre; each covers 0.2 m centred 0.05 m past its sample.
+  std::vector<Eigen::Vector3d> marks;
+  for (int my = 30; my <= 170; my += 10) {
+    for (int mx = 30; mx <= 170; mx += 10) {
+      for (int k = 0; k < 4; ++k) w.patch_of[size_t(my + k / 2) * w.nx + mx + k % 2] = 1;
+      marks.emplace_back(w.origin_x + (mx + 0.5) * w.resolution, w.origin_y + (my + 0.5) * w.resolution, 0.0);
+    }
+  }
+  const CameraModel cam = testCamera();
+  MAKE_RENDERER_OR_SKIP(r, w, cam);
+  struct View { Eigen::Isometry3d t; double tol, bias_tol; };
+  const View views[] = {
+      {pose({0.23, 0.37, 5.0}, 0.0, 90 * kDeg), 0.75, 0.15},           // straight down
+      {pose({-2.0, 0.3, 1.2}, 0.1, 14 * kDeg), 1.5, 0.3},              // vehicle-like, oblique
+      {pose({0.5, -1.5, 2.0}, 0.9, 30 * kDeg, 8 * kDeg), 1.5, 0.3},    // yawed, pitched, rolled
+  };
+  for (const View& view : views) {
+    std::vector<uint8_t> img;
+    r->render(view.t, &img);
+    int mismatched = 0, mark_px = 0;
+    for (int y = 0; y < 240; ++y) {
+      for (int x = 0; x < 320; ++x) {
+        const Eigen::Vector3d dir = view.t.linear() * Eigen::Vector3d((x - cam.cx()) / cam.fx(), (y - cam.cy()) / cam.fy(), 1);
+        if (dir.z() >= -1e-3) continue;
+        const Eigen::Vector3d hit = view.t.translation() - view.t.translation().z() / dir.z() * dir;
+        const double gx = (hit.x() - w.origin_x) / w.resolution + 0.5, gy = (hit.y() - w.origin_y) / w.resolution + 0.5;
+        const double fx = gx - std::floor(gx), fy = gy - std::floor(gy);
+        if (std::min({fx, 1 - fx, fy, 1 - fy}) < 0.02) continue;  // within 2 mm of a sample border
+        const int ix = int(std::floor(gx)), iy = int(std::floor(gy));
+        if (ix < 0 || iy < 0 || ix >= w.nx || iy >= w.ny) continue;
+        const bool expect_bright = w.patch_of[size_t(iy) * w.nx + ix] == 1;
+        mark_px += expect_bright;
+        mismatched += expect_bright != (img[(size_t(y) * 320 + x) * 3] > 215);
+      }
+    }
+    EXPECT_GT(mark_px, 100);
+    EXPECT_LE(mismatched, 2) << "pixels that disagree with the pinhole ray cast";
+    const std::vector<Eigen::Vector3d> found = blobs(img, 320, 240, 6);
+    Eigen::Vector2d bias = Eigen::Vector2d::Zero();
+    int matched = 0, eligible = 0;
+    auto project = [&](const Eigen::Vector3d& x) {
+      const Eigen::Vector3d p = view.t.inverse() * x;
+      return Eigen::Vector3d((cam.K() * (p / p.z())).x(), (cam.K() * (p / p.z())).y(), p.z());
+    };
+    for (const Eigen::Vector3d& m : marks) {
+      const Eigen::Vector3d c = project(m);
+      if (c.z() <= 0.5) continue;
+      const Eigen::Vector2d uv = c.head<2>();
+      if (uv.x() < 8 || uv.y() < 8 || uv.x() > 312 || uv.y() > 232) continue;  // blob may be cut
+      // Expected pixel area from the projected corners (shoelace); tiny marks are skipped.
+      double area = 0;
+      const double d[4][2] = {{-0.1, -0.1}, {0.1, -0.1}, {0.1, 0.1}, {-0.1, 0.1}};
+      for (int k = 0; k < 4; ++k) {
+        const Eigen::Vector3d a = project(m + Eigen::Vector3d(d[k][0], d[k][1], 0));
+        const Eigen::Vector3d b = project(m + Eigen::Vector3d(d[(k + 1) % 4][0], d[(k + 1) % 4][1], 0));
+        area += 0.5 * (a.x() * b.y() - b.x() * a.y());
+      }
+      area = std::abs(area);
+      if (area < 12) continue;
+      ++eligible;
+      const Eigen::Vector3d* best = nullptr;
+      for (const Eigen::Vector3d& b : found) {
+        if ((b[2] < 0.6 * area - 3 || b[2] > 1.4 * area + 3)) continue;
+        if (!best || (b.head<2>() - uv).norm() < (best->head<2>() - uv).norm()) best = &b;
+      }
+      if (!best) continue;
+      const Eigen::Vector2d err = best->head<2>() - uv;
+      EXPECT_LT(err.norm(), view.tol) << "mark at " << m.transpose() << " expected at " << uv.transpose()
+                                      << " found " << best->transpose();
+      bias += err;
+      ++matched;
+    }
+    ASSERT_GE(matched, 8) << "too few marks in view";
+    EXPECT_GE(matched, 0.9 * eligible) << "marks missing or misshapen";
+    bias /= matched;
+    EXPECT_LT(std::abs(bias.x()), view.bias_tol) << "systematic u offset";
+    EXPECT_LT(std::abs(bias.y()), view.bias_tol) << "systematic v offset";
+  }
+}
+
+// A tree's trunk axis lands on the projected column of its position.
+TEST(TerrainRendererTest, TreeDrawnAtItsPosition) {
+  World w = makeWorld(40.0, 0.25, sixTypes(), 3);
+  w.lighting.fog_distance = 1e4f;
+  const CameraModel cam = testCamera();
+  const Eigen::Isometry3d t = pose({-8, -1, 1.5}, 0.05, 2 * kDeg);
+  std::vector<uint8_t> without, with;
+  {
+    MAKE_RENDERER_OR_SKIP(r, w, cam);
+    r->render(t, &without);
+  }
+  Obstacle tree;
+  tree.kind = Obstacle::Tree;
+  tree.position = Eigen::Vector3d(2.0, 0.5, 0.0);
+  tree.radius = 0.25;
+  tree.height = 4.0;
+  tree.crown_radius = 1.2;
+  w.obstacles.push_back(tree);
+  MAKE_RENDERER_OR_SKIP(r, w, cam);
+  r->render(t, &with);
+  // Columns of the trunk, one metre up: pixels that changed when the tree was added.
+  const Eigen::Vector3d p = t.inverse() * Eigen::Vector3d(2.0, 0.5, 1.0);
+  const Eigen::Vector3d uv = cam.K() * (p / p.z());
+  const int row = static_cast<int>(std::lround(uv.y()));
+  double sum = 0, n = 0;
+  for (int x = 0; x < 320; ++x) {
+    const size_t i = (size_t(row) * 320 + x) * 3;
+    if (std::abs(int(with[i]) - int(without[i])) + std::abs(int(with[i + 1]) - int(without[i + 1])) > 20) sum += x, n += 1;
+  }
+  ASSERT_GT(n, 2);
+  EXPECT_NEAR(sum / n, uv.x(), 1.0);
+  EXPECT_NEAR(n, 2 * tree.radius * cam.fx() / p.z(), 2.5);  // trunk width in pixels
+}
+
+struct Stats {
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  double std_lum = 0, grad_x = 0, grad_y = 0;
+};
+
+Stats stats(const std::vector<uint8_t>& img, int w, int h) {
+  Stats s;
+  double sum = 0, sum2 = 0;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      for (int c = 0; c < 3; ++c) s.mean[c] += img[(size_t(y) * w + x) * 3 + c];
+      const double l = lum(img, w, x, y);
+      sum += l, sum2 += l * l;
+      if (x + 1 < w) s.grad_x += std::abs(lum(img, w, x + 1, y) - l);
+      if (y + 1 < h) s.grad_y += std::abs(lum(img, w, x, y + 1) - l);
+    }
+  }
+  const double n = double(w) * h;
+  s.mean /= n;
+  s.std_lum = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
+  s.grad_x /= n, s.grad_y /= n;
+  return s;
+}
+
+// Looking straight down at each terrain type: the six patterns must differ clearly.
+TEST(TerrainRendererTest, SixPatternsDiffer) {
+  const CameraModel cam = testCamera();
+  std::vector<Stats> real, grey;
+  for (int pass = 0; pass < 2; ++pass) {
+    std::vector<TerrainType> types = sixTypes();
+    if (pass == 1) {  // identical colours: only the pattern itself can differ
+      for (TerrainType& t : types) t.look.base_color = {0.5f, 0.5f, 0.5f}, t.look.secondary_color = {0.3f, 0.3f, 0.3f};
+    }
+    for (int t = 0; t < 6; ++t) {
+      const World w = makeWorld(20.0, 0.25, types, t);
+      MAKE_RENDERER_OR_SKIP(r, w, cam);
+      std::vector<uint8_t> img;
+      r->render(pose({0.3, -0.2, 2.0}, 0.2, 90 * kDeg), &img);
+      (pass == 0 ? real : grey).push_back(stats(img, 320, 240));
+    }
+  }
+  for (int i = 0; i < 6; ++i) {
+    for (int j = i + 1; j < 6; ++j) {
+      // Real looks: mean colour and texture strength together separate every pair.
+      const double dc = (real[i].mean - real[j].mean).norm();
+      const double dt = std::abs(real[i].std_lum - real[j].std_lum) + std::abs(real[i].grad_x - real[j].grad_x) +
+                        std::abs(real[i].grad_y - real[j].grad_y);
+      EXPECT_GT(dc + dt, 30.0) << "patterns " << i << " and " << j << " look alike";
+      // Same colours: the texture statistics (and pattern-specific tints) still differ.
+      const Stats &a = grey[i], &b = grey[j];
+      const double d = (a.mean - b.mean).norm() + std::abs(a.std_lum - b.std_lum) + std::abs(a.grad_x - b.grad_x) +
+                       std::abs(a.grad_y - b.grad_y);
+      EXPECT_GT(d, 8.0) << "grey patterns " << i << " and " << j << " look alike";
+    }
+  }
+}
+
+// Tyre marks darken deformable ground (mud, snow) and leave hard ground untouched.
+TEST(TerrainRendererTest, TireMarksOnDeformableGroundOnly) {
+  const CameraModel cam = testCamera();
+  const Eigen::Isometry3d t = pose({0, 0, 2.0}, 0.0, 90 * kDeg);
+  for (int type : {0, 4, 5}) {
+    World w = makeWorld(20.0, 0.25, sixTypes(), type);
+    w.lighting.sun_direction = Eigen::Vector3f(0.5f, 0.3f, 0.8f).normalized();  // no glint
+    MAKE_RENDERER_OR_SKIP(r, w, cam);
+    std::vector<uint8_t> before, after;
+    r->render(t, &before);
+    for (int k = 0; k < 20; ++k) r->addTireMark(-0.5 + 0.05 * k, 0.0, 0.15, 0.5f);
+    r->addTireMark(0.0, 0.0, 0.15, 1.0f);  // accumulates, capped at full strength
+    r->render(t, &after);
+    double drop = 0;
+    int n = 0;
+    for (int y = 100; y < 140; ++y) {
+      for (int x = 140; x < 180; ++x) drop += lum(before, 320, x, y) - lum(after, 320, x, y), ++n;
+    }
+    drop /= n;
+    if (type == 0) {
+      EXPECT_TRUE(before == after) << "asphalt must not show tyre marks";
+    } else {
+      EXPECT_GT(drop, 8.0) << "type " << type << " must darken under a tyre mark";
+    }
+  }
+}
+
+// Several renderers live side by side, each with its own context, interleaved.
+TEST(TerrainRendererTest, SeveralRenderersInOneProcess) {
+  const World w1 = makeWorld(30.0, 0.25, sixTypes(), 1, true), w2 = makeWorld(30.0, 0.25, sixTypes(), 2, true);
+  const CameraModel cam = testCamera(), cam2 = testCamera(160, 120);
+  const Eigen::Isometry3d t = pose({-3, 0, 2.0}, 0.2, 15 * kDeg);
+  std::vector<uint8_t> alone1, alone2;
+  {
+    MAKE_RENDERER_OR_SKIP(r, w1, cam);
+    r->render(t, &alone1);
+  }
+  {
+    MAKE_RENDERER_OR_SKIP(r, w2, cam2);
+    r->render(t, &alone2);
+  }
+  MAKE_RENDERER_OR_SKIP(r1, w1, cam);
+  MAKE_RENDERER_OR_SKIP(r2, w2, cam2);
+  std::vector<uint8_t> a, b;
+  for (int k = 0; k < 3; ++k) {
+    r1->render(t, &a);
+    r2->render(t, &b);
+    EXPECT_TRUE(a == alone1);
+    EXPECT_TRUE(b == alone2);
+  }
+  std::thread other([&] { r1->render(t, &a); });  // contexts are not tied to a thread
+  other.join();
+  EXPECT_TRUE(a == alone1);
+  r1.reset();  // the other renderer keeps working after one is destroyed
+  r2->render(t, &b);
+  EXPECT_TRUE(b == alone2);
+}
+
+// The forward fallback (GPUs without ARB_shader_stencil_export) draws the same image.
+TEST(TerrainRendererTest, ForwardPathMatchesDeferred) {
+  World w = makeWorld(40.0, 0.25, sixTypes(), 0, true);
+  for (int iy = 0; iy < w.ny; ++iy) {
+    for (int ix = 0; ix < w.nx; ++ix) w.patch_of[size_t(iy) * w.nx + ix] = static_cast<uint16_t>((ix / 20 + iy / 20) % 6);
+  }
+  const CameraModel cam = testCamera();
+  const Eigen::Isometry3d t = pose({-10, 0, 2.0}, 0.1, 8 * kDeg);
+  std::vector<uint8_t> a, b;
+  {
+    MAKE_RENDERER_OR_SKIP(r, w, cam);
+    r->render(t, &a);
+  }
+  setenv("SSMA_RENDER_FORWARD", "1", 1);
+  auto r = makeRenderer(w, cam);
+  unsetenv("SSMA_RENDER_FORWARD");
+  ASSERT_TRUE(r);
+  r->render(t, &b);
+  double diff = 0;
+  for (size_t i = 0; i < a.size(); ++i) diff += std::abs(int(a[i]) - int(b[i]));
+  EXPECT_LT(diff / a.size(), 0.5);
+}
+
+// Level of detail and culling keep the triangle count far below the full grid.
+TEST(TerrainRendererTest, LevelOfDetailAndCulling) {
+  const World w = makeWorld(100.0, 0.25, sixTypes(), 3, true);
+  const int full = 2 * (w.nx - 1) * (w.ny - 1);
+  const CameraModel cam = testCamera();
+  MAKE_RENDERER_OR_SKIP(r, w, cam);
+  std::vector<uint8_t> img;
+  r->render(pose({-45, 0, 3.0}, 0.0, 3 * kDeg), &img);
+  const int across = r->lastTriangleCount();
+  EXPECT_GT(across, 100);
+  EXPECT_LT(across, full / 8);
+  r->render(pose({0, 0, 3.0}, 0.0, -80 * kDeg), &img);  // looking up: terrain culled
+  EXPECT_LT(r->lastTriangleCount(), across / 10);
+}
+
+}  // namespace
+}  // namespace ssma_sim

@@ -1,0 +1,335 @@
+"""Tests of the random-goal driver core against a small kinematic vehicle model."""
+
+import dataclasses
+import math
+import pathlib
+import sys
+
+import pytest
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "python"))
+
+from ssma_sim.driver import (
+    SIM_PARAMS,
+    DriveMode,
+    DriverConfig,
+    DriverNodeConfig,
+    DriverState,
+    RandomGoalDriver,
+    node_configs,
+)
+from ssma_sim.params import ConfigError, load_config
+
+DT = 0.05  # s, the node's 20 Hz
+
+
+@dataclasses.dataclass
+class KinematicVehicle:
+    """Bicycle model: SPEED mode tracks the speed with a limited acceleration, RAW
+    mode accelerates with the accelerator. ``glued`` holds it in place (a stuck
+    vehicle); ``treadmill`` reports speed but never moves (a goal it cannot reach)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    speed: float = 0.0
+    wheelbase: float = 0.9
+    max_accel: float = 2.0  # m/s^2 at full accelerator and for the speed controller
+    drag: float = 0.3  # 1/s, speed lost per second in RAW mode
+    glued: bool = False
+    treadmill: bool = False
+
+    def apply(self, command, dt):
+        if self.glued:
+            self.speed = 0.0
+            return
+        if command.mode == DriveMode.SPEED:
+            error = command.speed - self.speed
+            self.speed += max(-self.max_accel * dt, min(self.max_accel * dt, error))
+        else:
+            accel = command.direction * command.accelerator * self.max_accel
+            self.speed += (accel - self.drag * self.speed) * dt
+        if self.treadmill:
+            return
+        self.yaw += self.speed * math.tan(command.steering_angle) / self.wheelbase * dt
+        self.x += self.speed * math.cos(self.yaw) * dt
+        self.y += self.speed * math.sin(self.yaw) * dt
+
+
+def run(driver, vehicle, duration, on_step=None, start_step=0):
+    """Steps driver and vehicle at DT for duration s; returns one record per step."""
+    records = []
+    for k in range(start_step, start_step + round(duration / DT)):
+        t = k * DT
+        if on_step is not None:
+            on_step(t, vehicle)
+        out = driver.step(t, vehicle.x, vehicle.y, vehicle.yaw, vehicle.speed)
+        records.append((t, out, vehicle.speed))
+        if out.want_reset:
+            break
+        vehicle.apply(out.command, DT)
+    return records
+
+
+def first_time(records, predicate):
+    return next(t for t, out, _ in records if predicate(out))
+
+
+def test_drives_to_goals_in_open_space():
+    config = DriverConfig(seed=3)
+    driver = RandomGoalDriver(config)
+    vehicle = KinematicVehicle()
+    goals = []
+    starts = []
+
+    def note_goal(t, v):
+        if driver.goal is not None and (not goals or goals[-1] != driver.goal):
+            goals.append(driver.goal)
+            starts.append((v.x, v.y))
+
+    records = run(driver, vehicle, 600.0, on_step=note_goal)
+    # ~30 m a goal at up to 1.5 m/s: a goal every ~25 s.
+    assert driver.stats.goals_reached >= 15
+    assert driver.stats.goals_timed_out == 0
+    assert driver.stats.stuck_events == 0
+    assert all(out.state is DriverState.DRIVE for _, out, _ in records)
+    half = 50.0 - config.goal_margin
+    for (gx, gy), (sx, sy) in zip(goals, starts, strict=True):
+        assert abs(gx) <= half and abs(gy) <= half
+        # The goal was drawn from the pose of the step before it appeared.
+        assert 15.0 - 0.2 <= math.hypot(gx - sx, gy - sy) <= 45.0 + 0.2
+    steering = [out.command.steering_angle for _, out, _ in records]
+    speeds = [out.command.speed for _, out, _ in records]
+    assert max(abs(s) for s in steering) <= config.max_steering_angle + 1e-12
+    assert min(speeds) >= 0.75 - 1e-9 and max(speeds) <= 1.5 + 1e-9
+    # Full lock slows to turn_speed_fraction of cruise; straight runs go at cruise.
+    full_lock = [
+        out.command.speed for _, out, _ in records if abs(out.command.steering_angle) == config.max_steering_angle
+    ]
+    assert full_lock and all(s == pytest.approx(0.75) for s in full_lock)
+
+
+def test_pure_pursuit_steers_towards_the_goal():
+    driver = RandomGoalDriver(DriverConfig(seed=1))
+    out = driver.step(0.0, 0.0, 0.0, 0.0, 0.0)
+    gx, gy = out.goal
+    bearing = math.atan2(gy, gx)
+    # Facing the goal: straight ahead at cruise speed.
+    driver = RandomGoalDriver(DriverConfig(seed=1))
+    out = driver.step(0.0, 0.0, 0.0, bearing, 0.0)
+    assert out.command.steering_angle == pytest.approx(0.0, abs=1e-9)
+    assert out.command.speed == pytest.approx(1.5)
+    # Goal 0.2 rad to the left: pure pursuit 2 L sin(a) / Ld with Ld = lookahead.
+    driver = RandomGoalDriver(DriverConfig(seed=1))
+    out = driver.step(0.0, 0.0, 0.0, bearing - 0.2, 0.0)
+    expected = math.atan2(2 * 0.9 * math.sin(0.2), 3.0)
+    assert out.command.steering_angle == pytest.approx(expected, rel=1e-9)
+    assert out.command.speed == pytest.approx(1.5 * (1 - 0.5 * expected / 0.5))
+    # Goal behind, slightly to the right: full lock to the right, half speed.
+    driver = RandomGoalDriver(DriverConfig(seed=1))
+    out = driver.step(0.0, 0.0, 0.0, bearing + math.pi - 0.1, 0.0)
+    assert out.command.steering_angle == pytest.approx(-0.5)
+    assert out.command.speed == pytest.approx(0.75)
+
+
+def test_glued_vehicle_sawtooth_then_giveup_then_reset():
+    driver = RandomGoalDriver(DriverConfig(seed=2))
+    records = run(driver, KinematicVehicle(glued=True), 120.0)
+    by_time = {round(t / DT): (out, speed) for t, out, speed in records}
+
+    def at(t):
+        return by_time[round(t / DT)][0]
+
+    # Stuck after 1.5 s of a commanded speed > 0.3 m/s at |speed| < 0.1 m/s.
+    assert at(1.45).state is DriverState.DRIVE
+    assert at(1.45).command.mode == DriveMode.SPEED
+    assert at(1.5).state is DriverState.RECOVER_FORWARD
+    assert at(1.5).command.mode == DriveMode.RAW
+    first_goal = at(1.5).goal
+    # Sawtooth: 0 -> 1 over each 1 s tooth, three teeth forward, then three reverse.
+    for k, expected in [(0.0, 0.0), (0.5, 0.5), (0.95, 0.95), (1.0, 0.0), (1.25, 0.25)]:
+        assert at(1.5 + k).command.accelerator == pytest.approx(expected, abs=1e-6)
+        assert at(1.5 + k).command.direction == 1
+    teeth = [round(t, 2) for t, out, _ in records if 1.5 <= t < 26.5]
+    assert len(teeth) == 500
+    drops = [
+        round(t, 2)
+        for (t, out, _), (_, prev, _) in zip(records[1:], records[:-1], strict=True)
+        if out.command.accelerator < prev.command.accelerator - 0.5
+    ]
+    assert drops[:8] == [2.5, 3.5, 4.5, 5.5, 6.5, 7.5, 8.5, 9.5]
+    assert at(4.45).command.direction == 1
+    assert at(4.5).state is DriverState.RECOVER_REVERSE
+    assert at(4.5).command.direction == -1
+    assert at(5.0).command.accelerator == pytest.approx(0.5, abs=1e-6)
+    assert at(7.45).command.direction == -1
+    assert at(7.5).command.direction == 1
+    assert at(10.5).command.direction == -1
+    # After recovery_timeout (25 s) it gives up: a new goal, driving again.
+    assert at(26.45).state in (DriverState.RECOVER_FORWARD, DriverState.RECOVER_REVERSE)
+    assert at(26.5).state is DriverState.DRIVE
+    assert at(26.5).goal != first_goal
+    assert driver.stats.giveups == 2
+    # Still glued: stuck again 1.5 s later, second give-up 25 s after that -> reset.
+    assert at(27.95).state is DriverState.DRIVE
+    assert at(28.0).state is DriverState.RECOVER_FORWARD
+    assert first_time(records, lambda o: o.want_reset) == pytest.approx(53.0)
+    assert not any(out.want_reset for t, out, _ in records if t < 52.99)
+    assert records[-1][1].state is DriverState.RESET
+    assert records[-1][1].command.mode == DriveMode.SPEED
+    assert records[-1][1].command.speed == 0.0
+    assert driver.stats.stuck_events == 2
+    assert driver.stats.recoveries == 0
+    # It keeps asking until told the reset is done.
+    assert driver.step(53.05, 0.0, 0.0, 0.0, 0.0).want_reset
+
+
+def test_reset_then_new_goal_from_new_pose():
+    driver = RandomGoalDriver(DriverConfig(seed=2))
+    records = run(driver, KinematicVehicle(glued=True), 120.0)
+    t_reset = records[-1][0]
+    driver.on_reset(t_reset, success=True)
+    assert driver.state is DriverState.DRIVE and driver.goal is None
+    vehicle = KinematicVehicle(x=30.0, y=-20.0, yaw=1.0)
+    out = driver.step(t_reset + DT, vehicle.x, vehicle.y, vehicle.yaw, 0.0)
+    assert out.state is DriverState.DRIVE and not out.want_reset
+    assert 15.0 <= math.hypot(out.goal[0] - 30.0, out.goal[1] + 20.0) <= 45.0
+    assert driver.stats.resets == 1
+    # Consecutive give-ups start from zero: two more are needed for the next reset.
+    records = run(driver, KinematicVehicle(glued=True), 120.0, start_step=round(t_reset / DT) + 2)
+    assert records[-1][1].want_reset
+    # The step at t_reset + DT already counted towards being stuck.
+    assert records[-1][0] - t_reset == pytest.approx(DT + 53.0)
+
+
+def test_released_mid_recovery_returns_to_drive():
+    driver = RandomGoalDriver(DriverConfig(seed=4))
+    vehicle = KinematicVehicle(glued=True)
+
+    def release(t, v):
+        if t >= 10.0 - 1e-9:
+            v.glued = False
+
+    records = run(driver, vehicle, 200.0, on_step=release)
+    t_drive = first_time([r for r in records if r[0] > 2.0], lambda o: o.state is DriverState.DRIVE)
+    # Released in the third (forward) phase; the sawtooth gets it above 0.3 m/s, then
+    # it must keep moving 1 s before the driver calls it free.
+    t_moving = first_time([(t, s, s) for t, _, s in records if t > 10.0], lambda s: abs(s) > 0.3)
+    assert 10.0 < t_moving < 11.0
+    assert t_drive == pytest.approx(t_moving + 1.0, abs=1e-9)
+    # While it moves it holds the pedal and direction that freed it.
+    held = [out.command for t, out, _ in records if t_moving <= t < t_drive - 1e-9]
+    assert len(held) == 20
+    assert {(c.accelerator, c.direction) for c in held} == {(held[0].accelerator, 1)}
+    assert held[0].accelerator > 0.5
+    assert driver.stats.recoveries == 1
+    assert driver.stats.giveups == 0
+    assert driver.stats.goals_reached >= 3
+    assert not any(out.want_reset for _, out, _ in records)
+
+
+def test_goal_timeout_for_a_goal_never_reached():
+    driver = RandomGoalDriver(DriverConfig(seed=5))
+    records = run(driver, KinematicVehicle(treadmill=True), 200.0)
+    goals = [out.goal for _, out, _ in records]
+    changes = [round(records[i][0], 2) for i in range(1, len(goals)) if goals[i] != goals[i - 1]]
+    assert changes == [90.0, 180.0]
+    assert driver.stats.goals_timed_out == 2
+    assert driver.stats.stuck_events == 0
+
+
+def test_same_seed_same_goals():
+    def goals(seed):
+        driver = RandomGoalDriver(DriverConfig(seed=seed))
+        records = run(driver, KinematicVehicle(), 200.0)
+        return sorted({out.goal for _, out, _ in records})
+
+    assert goals(7) == goals(7)
+    assert goals(7) != goals(8)
+
+
+def test_time_must_not_go_backwards():
+    driver = RandomGoalDriver(DriverConfig())
+    driver.step(1.0, 0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="backwards"):
+        driver.step(0.5, 0.0, 0.0, 0.0, 0.0)
+
+
+def test_goal_closest_to_the_distances_in_a_small_world():
+    # A 20 m world cannot hold a goal 15 m from a corner pose: the nearest miss wins.
+    driver = RandomGoalDriver(DriverConfig(world_size_x=20.0, world_size_y=20.0, goal_margin=2.0))
+    out = driver.step(0.0, 0.0, 0.0, 0.0, 0.0)
+    gx, gy = out.goal
+    assert abs(gx) <= 8.0 and abs(gy) <= 8.0
+    assert math.hypot(gx, gy) > 10.0
+
+
+@pytest.mark.parametrize(
+    ("values", "key"),
+    [
+        ({"cruise_speed": "fast"}, "cruise_speed"),
+        ({"cruise_speed": True}, "cruise_speed"),
+        ({"teeth_per_direction": 2.5}, "teeth_per_direction"),
+        ({"cruise_sped": 1.0}, "cruise_sped"),
+        ({"recovery_timeout": -1.0}, "recovery_timeout"),
+        ({"goal_max_distance": 10.0}, "goal_max_distance"),
+        ({"cruise_speed": 4.0}, "cruise_speed"),
+        ({"stuck_min_command": 0.8}, "stuck_min_command"),
+        ({"goal_margin": 60.0}, "goal_margin"),
+        ({"lookahead": float("nan")}, "lookahead"),
+    ],
+)
+def test_load_config_names_the_bad_key(values, key):
+    with pytest.raises(ConfigError) as error:
+        load_config(DriverConfig, values)
+    assert error.value.key == key
+    assert str(error.value).startswith(key + ":")
+
+
+def test_load_config_accepts_ints_for_floats():
+    config = load_config(DriverConfig, {"cruise_speed": 1, "seed": 9})
+    assert config.cruise_speed == 1.0 and isinstance(config.cruise_speed, float)
+    assert config.seed == 9
+    assert config.recovery_timeout == DriverConfig().recovery_timeout
+
+
+SIM = {
+    "/sim/world/size_x": 80,
+    "/sim/world/size_y": 60.0,
+    "/sim/vehicle/wheelbase": 0.9,
+    "/sim/vehicle/max_steering_angle": 0.5,
+    "/sim/vehicle/max_speed": 3.0,
+}
+
+
+def test_driver_yaml_and_the_sim_make_the_node_configs():
+    yaml = pytest.importorskip("yaml")
+    path = pathlib.Path(__file__).resolve().parents[3] / "config" / "driver.yaml"
+    private = dict(yaml.safe_load(path.read_text()), seed=11)
+    node, driver = node_configs(private, SIM)
+    assert node == DriverNodeConfig(rate=20.0, reset_timeout=10.0)
+    assert (driver.world_size_x, driver.world_size_y, driver.seed) == (80.0, 60.0, 11)
+    assert driver.recovery_timeout == 25.0 and driver.resets_after_giveups == 2
+    # Every key of driver.yaml is a parameter of the node or of the driver.
+    assert set(private) <= {f.name for f in dataclasses.fields(DriverConfig)} | {"rate", "reset_timeout"}
+
+
+@pytest.mark.parametrize(
+    ("private", "sim", "key"),
+    [
+        ({"cruise_speed": "fast"}, SIM, "~cruise_speed"),
+        ({"rate": 0.0}, SIM, "~rate"),
+        ({"rate": "20"}, SIM, "~rate"),
+        ({"cruise_sped": 1.0}, SIM, "~cruise_sped"),
+        ({"wheelbase": 1.0}, SIM, "~wheelbase"),
+        ({}, {k: v for k, v in SIM.items() if "max_speed" not in k}, "/sim/vehicle/max_speed"),
+        ({}, dict(SIM, **{"/sim/vehicle/wheelbase": -0.9}), "/sim/vehicle/wheelbase"),
+        ({}, dict(SIM, **{"/sim/world/size_x": "big"}), "/sim/world/size_x"),
+        ({"goal_margin": 31.0}, SIM, "~goal_margin"),  # the 60 m world has 30 m each side
+    ],
+)
+def test_node_configs_name_the_parameter(private, sim, key):
+    with pytest.raises(ConfigError) as error:
+        node_configs(private, sim)
+    assert error.value.key == key
+    assert set(SIM_PARAMS.values()) == set(SIM)
