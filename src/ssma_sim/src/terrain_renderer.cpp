@@ -353,36 +353,37 @@ struct TerrainRenderer::Impl {
 
 namespace {
 
-// Makes a renderer's context current for one call and afterwards restores whatever
-// the calling thread had current, so renderers can be used from any thread (one at a
-// time each) and next to other EGL/GL code.
-class CurrentContext {
+// Saves the calling thread's current EGL context and restores it on destruction (or
+// releases ours when there was none), so each public call leaves the thread as it found
+// it: renderers work from any thread (one at a time each) and beside other GL code.
+class ContextScope {
  public:
-  explicit CurrentContext(const EglContext& c)
-      : api_(eglQueryAPI()), display_(eglGetCurrentDisplay()), context_(EGL_NO_CONTEXT) {
+  ContextScope() : api_(eglQueryAPI()) {
     eglBindAPI(EGL_OPENGL_API);
+    display_ = eglGetCurrentDisplay();
     context_ = eglGetCurrentContext();
     draw_ = eglGetCurrentSurface(EGL_DRAW);
     read_ = eglGetCurrentSurface(EGL_READ);
+  }
+  void enter(const EglContext& c) const {
     if (!eglMakeCurrent(c.display, c.surface, c.surface, c.context)) {
       throw std::runtime_error("TerrainRenderer: eglMakeCurrent: " + eglErrorString());
     }
-    self_ = c.display;
   }
-  ~CurrentContext() {
+  ~ContextScope() {
     if (context_ != EGL_NO_CONTEXT) {
       eglMakeCurrent(display_, draw_, read_, context_);
-    } else {
-      eglMakeCurrent(self_, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
+    } else if (eglGetCurrentDisplay() != EGL_NO_DISPLAY) {
+      eglMakeCurrent(eglGetCurrentDisplay(), EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
     }
     eglBindAPI(api_);
   }
 
  private:
   EGLenum api_;
-  EGLDisplay display_, self_ = EGL_NO_DISPLAY;
+  EGLDisplay display_;
   EGLContext context_;
-  EGLSurface draw_ = EGL_NO_SURFACE, read_ = EGL_NO_SURFACE;
+  EGLSurface draw_, read_;
 };
 
 }  // namespace
@@ -392,6 +393,7 @@ TerrainRenderer::Impl::Impl(const World& world, const CameraModel& cam)
   if (world.nx < 2 || world.ny < 2 || world.heights.size() != size_t(world.nx) * world.ny) {
     throw std::runtime_error("TerrainRenderer: world heightfield is empty or not nx * ny");
   }
+  const ContextScope scope;
   egl = openContext();  // leaves the new context current
   try {
     GLint n_ext = 0;
@@ -427,11 +429,11 @@ TerrainRenderer::Impl::Impl(const World& world, const CameraModel& cam)
     cleanup();  // the constructor did not finish, so the destructor will not run
     throw;
   }
-  eglMakeCurrent(egl.display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
 }
 
 void TerrainRenderer::Impl::cleanup() {
   if (egl.context == EGL_NO_CONTEXT) return;
+  const ContextScope scope;
   if (eglMakeCurrent(egl.display, egl.surface, egl.surface, egl.context)) {
     const GLuint fbos[] = {fbo_g, fbo_c}, rbs[] = {color_rb, depth_rb};
     glDeleteFramebuffers(2, fbos);
@@ -716,9 +718,11 @@ void TerrainRenderer::addTireMark(double x, double y, double radius, float stren
   m.dirty_x0 = std::min(m.dirty_x0, x0), m.dirty_x1 = std::max(m.dirty_x1, x1);
   m.dirty_y0 = std::min(m.dirty_y0, y0), m.dirty_y1 = std::max(m.dirty_y1, y1);
 }
+
 void TerrainRenderer::render(const Eigen::Isometry3d& T_map_optical, std::vector<uint8_t>* rgb) {
   Impl& m = *impl_;
-  const CurrentContext current(m.egl);
+  const ContextScope scope;
+  scope.enter(m.egl);
   if (m.dirty_x1 >= m.dirty_x0) {  // upload only the tyre marks added since the last frame
     glBindTexture(GL_TEXTURE_2D, m.tire_tex);
     glPixelStorei(GL_UNPACK_ROW_LENGTH, m.tire_w);
@@ -774,7 +778,8 @@ void TerrainRenderer::render(const Eigen::Isometry3d& T_map_optical, std::vector
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
   m.triangles = 0;
 
-  // Obstacles first: they hide terrain, which early depth testing then skips.
+  // Obstacles first (culled by bounding sphere and far clip): the terrain they hide then
+  // fails the depth test, before shading where the shader allows early tests.
   glUseProgram(m.object_prog);
   glUniformMatrix4fv(glGetUniformLocation(m.object_prog, "uViewProj"), 1, GL_FALSE, VP.data());
   glUniform3fv(glGetUniformLocation(m.object_prog, "uCamPos"), 1, eye.data());
@@ -794,7 +799,8 @@ void TerrainRenderer::render(const Eigen::Isometry3d& T_map_optical, std::vector
     m.triangles += static_cast<int>(visible.size()) * m.obj_index_count[kind] / 3;
   }
 
-  // Terrain tiles: cull, pick a LOD from the projected size of a cell, draw near to far.
+  // Terrain tiles: frustum-cull, pick the coarsest LOD whose height error projects to
+  // under kLodErrorPixels, draw near to far.
   std::vector<std::pair<float, int>> order;  // (distance, packed chunk * kLods + lod)
   for (size_t i = 0; i < m.chunks.size(); ++i) {
     const Chunk& c = m.chunks[i];
@@ -814,11 +820,31 @@ void TerrainRenderer::render(const Eigen::Isometry3d& T_map_optical, std::vector
   std::sort(order.begin(), order.end());
   std::vector<GLsizei> counts;
   std::vector<const void*> offsets;
-  uint32_t visible_types = 0;
+  // Per type, the screen rectangle of the visible tiles it occurs in: its resolve
+  // pass is scissored to that, since even a stencil-rejected pixel costs time.
+  std::vector<Eigen::AlignedBox2i> type_rect(m.looks.size());
   for (const auto& o : order) {
     const Chunk& c = m.chunks[o.second / kLods];
     const int lod = o.second % kLods;
-    visible_types |= c.types;
+    const Eigen::AlignedBox2i screen(Eigen::Vector2i(0, 0), Eigen::Vector2i(m.width, m.height));
+    Eigen::AlignedBox2i rect = screen;  // if a corner lies behind the camera
+    Eigen::AlignedBox2f ndc;
+    bool in_front = true;
+    for (int k = 0; k < 8 && in_front; ++k) {
+      const Eigen::Vector4f q = VP * Eigen::Vector4f(k & 1 ? c.hi.x() : c.lo.x(), k & 2 ? c.hi.y() : c.lo.y(),
+                                                    k & 4 ? c.hi.z() : c.lo.z(), 1.0f);
+      in_front = q.w() > 1e-3f;
+      ndc.extend(Eigen::Vector2f(q.x() / q.w(), q.y() / q.w()));
+    }
+    if (in_front) {
+      const Eigen::Vector2f size(W, H);
+      const Eigen::Vector2f lo = (ndc.min().array() + 1.0f) * 0.5f * size.array() - 1.0f;
+      const Eigen::Vector2f hi = (ndc.max().array() + 1.0f) * 0.5f * size.array() + 1.0f;
+      rect = Eigen::AlignedBox2i(lo.array().floor().cast<int>(), hi.array().ceil().cast<int>());
+    }
+    for (size_t t = 0; t < type_rect.size(); ++t) {
+      if (c.types & (1u << t)) type_rect[t].extend(rect);
+    }
     counts.push_back(c.count[lod]);
     offsets.push_back(reinterpret_cast<const void*>(c.first[lod]));
     m.triangles += c.count[lod] / 3;
@@ -855,8 +881,12 @@ void TerrainRenderer::render(const Eigen::Isometry3d& T_map_optical, std::vector
     glBindTexture(GL_TEXTURE_2D, m.gnorm_tex);
     glActiveTexture(GL_TEXTURE0);
     glBindVertexArray(m.sky_vao);
+    glEnable(GL_SCISSOR_TEST);
     for (size_t t = 0; t < m.looks.size(); ++t) {
-      if (!(visible_types & (1u << t))) continue;
+      const Eigen::AlignedBox2i rect =
+          type_rect[t].intersection(Eigen::AlignedBox2i(Eigen::Vector2i(0, 0), Eigen::Vector2i(m.width, m.height)));
+      if (rect.isEmpty() || rect.sizes().minCoeff() <= 0) continue;  // type not in view
+      glScissor(rect.min().x(), rect.min().y(), rect.sizes().x(), rect.sizes().y());
       const TerrainLook& look = m.looks[t];
       const GLuint p = m.resolve_prog[look.pattern];
       glUseProgram(p);
@@ -870,6 +900,7 @@ void TerrainRenderer::render(const Eigen::Isometry3d& T_map_optical, std::vector
       glDrawArrays(GL_TRIANGLES, 0, 3);
       m.triangles += 1;
     }
+    glDisable(GL_SCISSOR_TEST);
     glDisable(GL_STENCIL_TEST);
     glEnable(GL_DEPTH_TEST);
   }

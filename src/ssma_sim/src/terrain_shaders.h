@@ -59,7 +59,7 @@ vec3 applyFog(vec3 col, float dist) {
   return finish(mix(col, uSkyHorizon, f));
 }
 
-// Exposure 0.9: flat sunlit ground then shows about its configured colour.
+// Exposure 0.9: with the default sun, flat ground shows its albedo about 15% brighter.
 vec3 lit(vec3 albedo, vec3 n, float wrap) {
   float ndl = max((dot(n, uSunDir) + wrap) / (1.0 + wrap), 0.0);
   return 0.9 * albedo * (uAmbient + uSunColor * ndl);
@@ -146,7 +146,7 @@ vec3 terrainColor(int pat, vec3 pos, vec3 n, float fw, float fw_max, vec3 base, 
     float low = 0.65 * vnoise(p / (8.0 * s), 31u) + 0.35 * vnoise(p / (2.0 * s), 32u);
     float ang = 0.6 + 1.2 * vnoise(p / (10.0 * s), 33u);
     float phase = dot(p, vec2(cos(ang), sin(ang))) / (0.6 * s) + 3.0 * vnoise(p / (2.0 * s), 34u);
-    float ripple = sin(6.2832 * phase) * aa(fw_max, 0.3 * s) * smoothstep(0.3, 0.8, vnoise(p / (3.0 * s), 36u));
+    float ripple = sin(6.2832 * phase) * aa(fw_max, 0.6 * s) * smoothstep(0.3, 0.8, vnoise(p / (3.0 * s), 36u));
     float grain = (vnoise(p / 0.01, 35u) - 0.5) * aa(fw, 0.01);
     albedo = mix(base, sec, smoothstep(0.25, 0.75, low));
     albedo *= 1.0 + 0.06 * ripple + 0.25 * grain;

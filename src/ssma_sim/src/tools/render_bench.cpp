@@ -13,6 +13,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <random>
+#include <stdexcept>
+#include <ctime>
 #include <string>
 #include <vector>
 
@@ -116,6 +118,14 @@ World buildWorld() {
   return w;
 }
 
+// CPU time of the whole process (all llvmpipe threads): unlike wall time, it hardly
+// changes when other jobs share the machine.
+double cpuMs() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return t.tv_sec * 1e3 + t.tv_nsec * 1e-6;
+}
+
 void writePpm(const std::string& path, const std::vector<uint8_t>& rgb, int w, int h) {
   FILE* f = std::fopen(path.c_str(), "wb");
   if (!f) return;
@@ -126,7 +136,18 @@ void writePpm(const std::string& path, const std::vector<uint8_t>& rgb, int w, i
 
 }  // namespace
 
+int run(int argc, char** argv);
+
 int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "render_bench: %s\n", e.what());
+    return 1;
+  }
+}
+
+int run(int argc, char** argv) {
   ssma_sim::CameraConfig config;
   int frames = 200;
   std::string ppm;
@@ -148,6 +169,7 @@ int main(int argc, char** argv) {
 
   std::vector<uint8_t> rgb;
   std::vector<double> ms;
+  double cpu_total = 0;
   long long triangles = 0;
   for (int k = 0; k < frames + 3; ++k) {  // three warm-up frames
     // Drive a 22 m circle; the base follows the ground height, yaw along the path.
@@ -158,10 +180,12 @@ int main(int argc, char** argv) {
     base.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
     renderer.addTireMark(x, y, 0.15, 0.5f);
     const auto s = std::chrono::steady_clock::now();
+    const double c = cpuMs();
     renderer.render(base * base_to_optical, &rgb);
     const double dt = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - s).count();
     if (k < 3) continue;
     ms.push_back(dt);
+    cpu_total += cpuMs() - c;
     triangles += renderer.lastTriangleCount();
     if (!ppm.empty() && k == 3) writePpm(ppm, rgb, config.width, config.height);
   }
@@ -176,6 +200,7 @@ int main(int argc, char** argv) {
               setup_ms);
   std::printf("ms/frame: mean %.2f  median %.2f  p95 %.2f  max %.2f\n", mean, sorted[sorted.size() / 2],
               sorted[size_t(0.95 * (sorted.size() - 1))], sorted.back());
+  std::printf("cpu ms/frame (all threads): %.2f\n", cpu_total / std::max<size_t>(ms.size(), 1));
   std::printf("triangles/frame: %lld\n", triangles / std::max<long long>(frames, 1));
   return 0;
 }
