@@ -4,3 +4,4 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 [[ "${1:-}" == "-h" || "${1:-}" == "--help" ]] && { sed -n '2p' "$0"; exit 0; }
 "$root/scripts/bench_sim.sh" "$@"
+"$root/scripts/bench_map.sh"

@@ -10,4 +10,8 @@
   <exec_depend>ssma_msgs</exec_depend>
   <exec_depend>rostest</exec_depend>
   <exec_depend>rospy</exec_depend>
+  <exec_depend>ssma_map</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>tf2_ros</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
 </package>

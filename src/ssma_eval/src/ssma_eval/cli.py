@@ -22,6 +22,7 @@ class Command:
 COMMANDS = (
     Command("scenario", "ssma_eval.scenario", "run the headless scenario into results/"),
     Command("summary", "ssma_eval.bag_summary", "summarize the simulated run in a bag"),
+    Command("bev-dataset", "ssma_learning.ros.bev_command", "bird's-eye-view images and masks from runs"),
 )
 
 

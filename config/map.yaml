@@ -1,0 +1,55 @@
+# Mobility map (ssma_map, map_node private parameters). Values not given here take the
+# defaults of ssma_map::MapConfig (include/ssma_map/map_config.h); keys are validated and a
+# misspelt one stops the node with its full name.
+resolution: 0.1                 # m, octree leaf size
+
+occupancy:                      # OctoMap sensor model for /vo/points
+  prob_hit: 0.7
+  prob_miss: 0.4
+  clamp_min: 0.4                # free space saturates at first sight, so air prunes (memory)
+  clamp_max: 0.97
+  max_range: 15.0               # m; longer rays clear space up to here only
+
+fusion:
+  class_prior: [0.3333333, 0.3333334, 0.3333333]   # P(low, medium, high) before any evidence
+  prob_floor: 0.02
+  proprio_weight: 1.0           # the proprioceptive estimate is the reference ...
+  visual_weight: 0.3            # ... one camera frame counts for less
+  class_clamp: 7.0              # nats; keeps the map able to change its mind
+  visual_clamp: 2.0             # nats the camera alone can reach
+  visual_on_proprio_scale: 0.1  # camera weight on ground the vehicle has driven over
+  visual_max_range: 8.0         # m from the BEV frame origin
+  surface_search: 0.3           # m up/down a column to find the occupied ground voxel
+  proprio_marks_ground: true
+  prune_tolerance: 2            # 1/32 nat
+
+footprint:                      # TRACER X, config/vehicle.yaml
+  length: 1.30
+  width: 0.77
+  offset_x: 0.0
+  base_height: 0.17             # base_link is at axle height (wheel_radius)
+
+grid:                           # /mobility/grid, /mobility/costmap and the saved class grid
+  # The simulator's ground-truth lattice (config/world.yaml: 0.25 m, a cell centred on the
+  # world origin), so the saved grid compares cell by cell with terrain_class.png.
+  resolution: 0.25
+  anchor_x: 0.0
+  anchor_y: 0.0
+  cost: [90, 40, 5]             # low, medium, high mobility; unexplored cells are -1
+  expected_cost: true           # probability-weighted mean of the class costs
+
+# ---- node (ROS side) -------------------------------------------------------------------
+map_frame: map
+publish_rate: 1.0               # Hz of /mobility/grid, /mobility/costmap, /mobility/markers
+tf_timeout: 0.1                 # s to wait for a transform before an input is skipped
+sensor_frame: ""                # frame of the cloud's sensor origin ("": the cloud's own frame)
+map_path: ""                    # base name for ~save_map ("": $ROS_HOME/ssma_map)
+load_path: ""                   # .ot loaded at start ("": start empty); a corrupt file stops the node
+visual:                         # geometry of /mobility/visual_probs (see src/ssma_map/README.md)
+  resolution: 0.05              # m per pixel
+  x_min: 2.0                    # m, near edge in the BEV frame
+  y_min: -2.0                   # m, right edge in the BEV frame
+  ground_z: 0.0                 # m, ground plane height in the BEV frame
+markers:
+  enabled: true
+  max_voxels: 200000            # cap on the cubes sent per update

@@ -1,0 +1,9 @@
+cmake_minimum_required(VERSION 3.10)
+project(ssma_learning)
+
+find_package(catkin REQUIRED)
+catkin_python_setup()
+catkin_package()
+
+# The tests in test/ are pytest suites (ROS-free), run by pytest directly rather than
+# through catkin.

@@ -1,0 +1,47 @@
+"""BEV dataset building: poses at frame stamps place the masks; spacing and saving."""
+
+import numpy as np
+
+from ssma_learning.bev import BevConfig, BevProjector
+from ssma_learning.bev_dataset import PoseTrack, build_bev_samples, load_bev_samples, save_bev_samples
+from ssma_learning.bev_labels import IGNORE, WeakLabelConfig, weak_class_map
+from test_bev import BASE_HEIGHT, HEIGHT, WIDTH, camera
+from test_bev_labels import half_and_half
+
+
+def test_drive_towards_a_border_moves_it_down_the_bev():
+    K, T = camera()
+    cfg = BevConfig()
+    proj = BevProjector(K, T, (WIDTH, HEIGHT), cfg, ground_z=-BASE_HEIGHT)
+    gt = half_and_half()
+    weak = weak_class_map(gt, WeakLabelConfig(seed=1))
+    t = np.linspace(0.0, 10.0, 101)
+    track = PoseTrack(t, -12.0 + 1.0 * t, np.zeros_like(t), np.zeros_like(t))
+    image = np.full((HEIGHT, WIDTH, 3), 128, np.uint8)
+    frames = [(s, image) for s in np.arange(0.0, 12.0, 0.1)]  # past the track's end too
+    samples = build_bev_samples(frames, track, proj, gt, weak, min_spacing=1.0)
+    assert 9 <= len(samples.stamps) <= 11
+    assert np.all(np.diff(samples.poses[:, 0]) >= 1.0 - 1e-9)
+    xs, _ = cfg.cell_centres()
+    for full, pose, valid in zip(samples.full, samples.poses, samples.valid):
+        map_x = pose[0] + xs
+        seen = valid & (np.abs(map_x) > 0.3)
+        assert np.all(full[seen] == np.where(map_x[seen] < 0, 0, 2))
+        assert np.all(full[~valid] == IGNORE)
+    labeled = samples.weak != IGNORE
+    agree = np.mean(samples.weak[labeled] == samples.full[labeled])
+    assert agree > 0.85
+    assert labeled.sum() < (samples.full != IGNORE).sum()
+
+
+def test_save_and_load_round_trip(tmp_path):
+    K, T = camera()
+    proj = BevProjector(K, T, (WIDTH, HEIGHT), BevConfig(), ground_z=-BASE_HEIGHT)
+    gt = half_and_half()
+    t = np.array([0.0, 1.0])
+    track = PoseTrack(t, np.array([-3.0, -2.0]), np.zeros(2), np.zeros(2))
+    samples = build_bev_samples([(0.5, np.full((HEIGHT, WIDTH, 3), 7, np.uint8))], track, proj, gt, gt)
+    path = save_bev_samples(samples, tmp_path / "bev" / "run.npz", {"world_seed": 3})
+    back = load_bev_samples(path)
+    assert np.array_equal(back.full, samples.full) and np.array_equal(back.images, samples.images)
+    assert (tmp_path / "bev" / "run.json").read_text().count('"samples": 1') == 1

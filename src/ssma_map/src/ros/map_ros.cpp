@@ -1,0 +1,312 @@
+#include "map_ros.h"
+
+#include <nav_msgs/OccupancyGrid.h>
+#include <tf2_eigen/tf2_eigen.h>
+#include <visualization_msgs/MarkerArray.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <sstream>
+
+#include "ssma_map/config_loader.h"
+#include "xmlrpc_yaml.h"
+
+namespace ssma_map {
+
+namespace {
+
+Eigen::Isometry3d toEigen(const geometry_msgs::Pose& p) {
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.translation() = Eigen::Vector3d(p.position.x, p.position.y, p.position.z);
+  Eigen::Quaterniond q(p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z);
+  if (q.norm() < 1e-6) q = Eigen::Quaterniond::Identity();  // an unset orientation: level
+  t.linear() = q.normalized().toRotationMatrix();
+  return t;
+}
+
+diagnostic_msgs::KeyValue kv(const std::string& key, double value) {
+  diagnostic_msgs::KeyValue k;
+  k.key = key;
+  std::ostringstream s;
+  s << value;
+  k.value = s.str();
+  return k;
+}
+
+}  // namespace
+
+MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_buffer_) {
+  XmlRpc::XmlRpcValue params;
+  YAML::Node root(YAML::NodeType::Map);
+  if (pnh.getParam("", params)) root = xmlRpcToYaml(params);
+  const MapConfig config = loadMapConfig(root, nodeConfigKeys());
+  cfg_ = loadNodeConfig(root);
+  map_ = MobilityMap(config);
+  if (!cfg_.load_path.empty()) {
+    std::string error;
+    if (!map_.load(cfg_.load_path, &error)) throw std::runtime_error("refusing map file: " + error);
+    const MapStats st = map_.stats();
+    ROS_INFO("map: loaded %s: %zu nodes, %.1f m^2 with classes", cfg_.load_path.c_str(), st.nodes, st.explored_area_m2);
+    dirty_ = true;
+  }
+  grid_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/grid", 1, true);
+  cost_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/costmap", 1, true);
+  marker_pub_ = nh.advertise<visualization_msgs::MarkerArray>("mobility/markers", 1, true);
+  diag_pub_ = nh.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
+  proprio_sub_ = nh.subscribe("mobility/proprio", 50, &MapNode::onProprio, this);
+  visual_sub_ = nh.subscribe("mobility/visual_probs", 5, &MapNode::onVisual, this);
+  cloud_sub_ = nh.subscribe("vo/points", 5, &MapNode::onCloud, this);
+  save_srv_ = pnh.advertiseService("save_map", &MapNode::onSave, this);
+  clear_srv_ = pnh.advertiseService("clear_map", &MapNode::onClear, this);
+  publish_timer_ = nh.createTimer(ros::Duration(1.0 / cfg_.publish_rate), [this](const ros::TimerEvent&) {
+    if (dirty_) publishProducts();
+  });
+  diag_timer_ = nh.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) { publishDiagnostics(); });
+  ROS_INFO("map: %.2f m voxels, grid %.2f m in '%s'", config.resolution, config.grid.resolution,
+           cfg_.map_frame.c_str());
+}
+
+bool MapNode::lookup(const std::string& frame, const ros::Time& stamp, Eigen::Isometry3d* out, InputCount* count,
+                     const char* input) {
+  if (frame == cfg_.map_frame) {
+    *out = Eigen::Isometry3d::Identity();
+    return true;
+  }
+  try {
+    *out =
+        tf2::transformToEigen(tf_buffer_.lookupTransform(cfg_.map_frame, frame, stamp, ros::Duration(cfg_.tf_timeout)));
+    return true;
+  } catch (const tf2::TransformException& e) {
+    ++count->no_transform;
+    ROS_WARN_THROTTLE(5.0, "map: %s skipped, no transform %s <- %s at %.3f: %s", input, cfg_.map_frame.c_str(),
+                      frame.c_str(), stamp.toSec(), e.what());
+    return false;
+  }
+}
+
+void MapNode::onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg) {
+  ++proprio_.received;
+  if (msg->header.frame_id.empty()) {
+    ++proprio_.malformed;
+    ROS_WARN_THROTTLE(5.0, "map: MobilityEstimate without header.frame_id skipped");
+    return;
+  }
+  Eigen::Isometry3d frame_in_map;
+  if (!lookup(msg->header.frame_id, msg->header.stamp, &frame_in_map, &proprio_, "MobilityEstimate")) return;
+  const std::array<float, 3> p = {msg->probabilities[0], msg->probabilities[1], msg->probabilities[2]};
+  if (map_.addProprioceptive(frame_in_map * toEigen(msg->pose), p) == 0) {
+    ++proprio_.malformed;
+    return;
+  }
+  ++proprio_.used;
+  dirty_ = true;
+}
+
+void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
+  ++visual_.received;
+  const size_t row_bytes = static_cast<size_t>(msg->width) * 3 * sizeof(float);
+  if (msg->encoding != "32FC3" || msg->is_bigendian || msg->header.frame_id.empty() || msg->step < row_bytes ||
+      msg->data.size() < static_cast<size_t>(msg->step) * msg->height) {
+    ++visual_.malformed;
+    ROS_WARN_THROTTLE(5.0, "map: visual input skipped: expected a little-endian 32FC3 image with a frame id, got '%s'",
+                      msg->encoding.c_str());
+    return;
+  }
+  Eigen::Isometry3d bev_in_map;
+  if (!lookup(msg->header.frame_id, msg->header.stamp, &bev_in_map, &visual_, "visual frame")) return;
+  // Rows are copied into a packed float buffer (the message may pad its rows, and its bytes
+  // need not be float-aligned).
+  std::vector<float> probs(static_cast<size_t>(msg->width) * 3 * msg->height);
+  for (uint32_t r = 0; r < msg->height; ++r)
+    std::memcpy(&probs[static_cast<size_t>(r) * msg->width * 3], &msg->data[static_cast<size_t>(r) * msg->step],
+                row_bytes);
+  BevGrid bev;
+  bev.rows = static_cast<int>(msg->height);
+  bev.cols = static_cast<int>(msg->width);
+  bev.resolution = cfg_.visual_resolution;
+  bev.x_min = cfg_.visual_x_min;
+  bev.y_min = cfg_.visual_y_min;
+  bev.ground_z = cfg_.visual_ground_z;
+  bev.probs = probs.data();
+  map_.addVisual(bev_in_map, bev);
+  ++visual_.used;
+  dirty_ = true;
+}
+
+void MapNode::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg) {
+  ++cloud_.received;
+  int offset[3] = {-1, -1, -1};
+  for (const auto& f : msg->fields) {
+    const int axis = f.name == "x" ? 0 : (f.name == "y" ? 1 : (f.name == "z" ? 2 : -1));
+    if (axis >= 0 && f.datatype == sensor_msgs::PointField::FLOAT32 && f.count == 1) offset[axis] = f.offset;
+  }
+  const size_t n = static_cast<size_t>(msg->width) * msg->height;
+  if (offset[0] < 0 || offset[1] != offset[0] + 4 || offset[2] != offset[0] + 8 || offset[0] % 4 != 0 ||
+      msg->point_step % 4 != 0 || msg->is_bigendian || msg->header.frame_id.empty() ||
+      msg->row_step < msg->width * msg->point_step ||
+      msg->data.size() < static_cast<size_t>(msg->row_step) * msg->height) {
+    ++cloud_.malformed;
+    ROS_WARN_THROTTLE(5.0, "map: PointCloud2 skipped: need little-endian float32 x, y, z in a row and a frame id");
+    return;
+  }
+  Eigen::Isometry3d cloud_in_map, sensor_in_map;
+  if (!lookup(msg->header.frame_id, msg->header.stamp, &cloud_in_map, &cloud_, "point cloud")) return;
+  sensor_in_map = cloud_in_map;
+  if (!cfg_.sensor_frame.empty() &&
+      !lookup(cfg_.sensor_frame, msg->header.stamp, &sensor_in_map, &cloud_, "point cloud"))
+    return;
+  // A packed copy when rows are padded; otherwise the message's own buffer (4-byte aligned).
+  const uint8_t* bytes = msg->data.data();
+  if (msg->row_step != msg->width * msg->point_step) {
+    const size_t row = static_cast<size_t>(msg->width) * msg->point_step;
+    scratch_.resize(row * msg->height);
+    for (uint32_t r = 0; r < msg->height; ++r) std::memcpy(&scratch_[r * row], &bytes[r * msg->row_step], row);
+    bytes = scratch_.data();
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  const InsertStats st = map_.insertPointCloud(reinterpret_cast<const float*>(bytes + offset[0]), n,
+                                               msg->point_step / 4, cloud_in_map, sensor_in_map.translation());
+  cloud_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  points_ += st.points - st.dropped_nonfinite;
+  nonfinite_points_ += st.dropped_nonfinite;
+  ++cloud_.used;
+  dirty_ = true;
+}
+
+void MapNode::publishProducts() {
+  dirty_ = false;
+  const GridSpec spec = map_.exploredGridSpec();
+  const ClassGrid grid = map_.classGrid(spec);
+  nav_msgs::OccupancyGrid m;
+  m.header.stamp = ros::Time::now();
+  m.header.frame_id = cfg_.map_frame;
+  m.info.map_load_time = m.header.stamp;
+  m.info.resolution = static_cast<float>(spec.resolution);
+  m.info.width = static_cast<uint32_t>(spec.width);
+  m.info.height = static_cast<uint32_t>(spec.height);
+  m.info.origin.position.x = spec.origin_x - 0.5 * spec.resolution;
+  m.info.origin.position.y = spec.origin_y - 0.5 * spec.resolution;
+  m.info.origin.orientation.w = 1.0;
+  m.data = grid.classes;
+  grid_pub_.publish(m);
+  m.data = map_.costGrid(grid);
+  cost_pub_.publish(m);
+  if (cfg_.markers) publishMarkers();
+}
+
+void MapNode::publishMarkers() {
+  static const float kColors[3][3] = {{0.9f, 0.1f, 0.1f}, {0.95f, 0.85f, 0.1f}, {0.1f, 0.75f, 0.2f}};
+  visualization_msgs::MarkerArray array;
+  const double res = map_.tree().getResolution();
+  for (int c = 0; c < 3; ++c) {
+    visualization_msgs::Marker mk;
+    mk.header.frame_id = cfg_.map_frame;
+    mk.header.stamp = ros::Time::now();
+    mk.ns = "mobility";
+    mk.id = c;
+    mk.type = visualization_msgs::Marker::CUBE_LIST;
+    mk.action = visualization_msgs::Marker::ADD;
+    mk.pose.orientation.w = 1.0;
+    mk.scale.x = mk.scale.y = mk.scale.z = res;
+    mk.color.r = kColors[c][0], mk.color.g = kColors[c][1], mk.color.b = kColors[c][2], mk.color.a = 1.0f;
+    array.markers.push_back(mk);
+  }
+  size_t total = 0;
+  for (const ClassVoxel& v : map_.classVoxels()) {
+    // A merged voxel is drawn as its top layer of leaf-sized cubes: the ground surface.
+    const int n = static_cast<int>(std::lround(v.size / res));
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j < n && total < static_cast<size_t>(cfg_.max_marker_voxels); ++j, ++total) {
+        geometry_msgs::Point p;
+        p.x = v.centre.x() + (i - 0.5 * (n - 1)) * res;
+        p.y = v.centre.y() + (j - 0.5 * (n - 1)) * res;
+        p.z = v.centre.z() + 0.5 * (n - 1) * res;
+        array.markers[v.label].points.push_back(p);
+      }
+    }
+  }
+  for (auto& mk : array.markers)
+    if (mk.points.empty()) mk.action = visualization_msgs::Marker::DELETE;
+  marker_pub_.publish(array);
+}
+
+void MapNode::publishDiagnostics() {
+  const MapStats st = map_.stats();
+  diagnostic_msgs::DiagnosticStatus s;
+  s.name = ros::this_node::getName() + ": inputs";
+  s.hardware_id = "ssma_map";
+  const uint64_t no_tf = proprio_.no_transform + visual_.no_transform + cloud_.no_transform;
+  const uint64_t bad = proprio_.malformed + visual_.malformed + cloud_.malformed;
+  s.level =
+      no_tf > last_no_transform_ ? diagnostic_msgs::DiagnosticStatus::WARN : diagnostic_msgs::DiagnosticStatus::OK;
+  s.message = no_tf > last_no_transform_ ? "inputs skipped: transform not available" : "ok";
+  last_no_transform_ = no_tf;
+  for (const auto& [name, c] :
+       {std::pair<const char*, const InputCount*>{"proprio", &proprio_}, {"visual", &visual_}, {"cloud", &cloud_}}) {
+    const std::string p(name);
+    s.values.push_back(kv(p + " received", c->received));
+    s.values.push_back(kv(p + " used", c->used));
+    s.values.push_back(kv(p + " skipped no transform", c->no_transform));
+    s.values.push_back(kv(p + " skipped malformed", c->malformed));
+  }
+  s.values.push_back(kv("skipped no transform", no_tf));
+  s.values.push_back(kv("skipped malformed", bad));
+  s.values.push_back(kv("points inserted", points_));
+  s.values.push_back(kv("points dropped non-finite", nonfinite_points_));
+  s.values.push_back(kv("points per second", cloud_seconds_ > 0 ? points_ / cloud_seconds_ : 0.0));
+  s.values.push_back(kv("tree nodes", st.nodes));
+  s.values.push_back(kv("tree memory MB", st.memory_bytes / 1e6));
+  s.values.push_back(kv("mapped area m2", st.mapped_area_m2));
+  s.values.push_back(kv("explored area m2", st.explored_area_m2));
+  diagnostic_msgs::DiagnosticArray a;
+  a.header.stamp = ros::Time::now();
+  a.status.push_back(s);
+  diag_pub_.publish(a);
+}
+
+std::string MapNode::mapBase() const {
+  if (!cfg_.map_path.empty()) return cfg_.map_path;
+  const char* home = std::getenv("ROS_HOME");
+  const char* user = std::getenv("HOME");
+  const std::string dir = home ? home : (user ? std::string(user) + "/.ros" : ".");
+  return dir + "/ssma_map";
+}
+
+bool MapNode::onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  const std::string base = mapBase();
+  std::string error;
+  if (!map_.save(base, &error)) {
+    res.success = false;
+    res.message = error;
+    ROS_ERROR("map: save failed: %s", error.c_str());
+    return true;
+  }
+  res.message = "wrote " + base + ".ot and " + base + ".bt";
+  const GridSpec spec = map_.exploredGridSpec();
+  if (spec.size() > 0) {
+    try {
+      saveClassGrid(map_.classGrid(spec), base + "_grid");
+      res.message += " and " + base + "_grid/";
+    } catch (const std::exception& e) {
+      res.success = false;
+      res.message += "; class grid export failed: " + std::string(e.what());
+      ROS_ERROR("map: %s", res.message.c_str());
+      return true;
+    }
+  }
+  res.success = true;
+  ROS_INFO("map: %s", res.message.c_str());
+  return true;
+}
+
+bool MapNode::onClear(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  map_.clear();
+  publishProducts();  // empty grids tell consumers the old ones are gone
+  res.success = true;
+  res.message = "map cleared";
+  return true;
+}
+
+}  // namespace ssma_map

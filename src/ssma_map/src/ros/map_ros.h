@@ -1,0 +1,80 @@
+// ROS layer of the mobility map: parameters -> MapConfig/NodeConfig, messages -> MobilityMap
+// calls, 2D products and markers out, save/clear services, input accounting on /diagnostics.
+//
+// Inputs
+//   mobility/proprio       ssma_msgs/MobilityEstimate; `pose` is in header.frame_id
+//   mobility/visual_probs  sensor_msgs/Image, encoding 32FC3: P(low), P(medium), P(high) per
+//                          pixel of a bird's-eye view in the frame header.frame_id (looked up
+//                          at header.stamp); geometry from the `visual/` parameters (BevGrid);
+//                          NaN or all-zero pixels are "not observed"
+//   vo/points              sensor_msgs/PointCloud2 with float32 x, y, z; rays start at the
+//                          origin of `sensor_frame` (default: the cloud's frame)
+// Outputs (latched grids)
+//   mobility/grid          nav_msgs/OccupancyGrid: class id 0 low, 1 medium, 2 high, -1 unexplored
+//   mobility/costmap       nav_msgs/OccupancyGrid: 0-100, -1 unexplored
+//   mobility/markers       visualization_msgs/MarkerArray: CUBE_LISTs red low, yellow medium, green high
+//   /diagnostics           counts of inputs used and skipped (no transform, malformed)
+// Services: ~save_map, ~clear_map (std_srvs/Trigger).
+#pragma once
+
+#include <diagnostic_msgs/DiagnosticArray.h>
+#include <ros/ros.h>
+#include <sensor_msgs/Image.h>
+#include <sensor_msgs/PointCloud2.h>
+#include <std_srvs/Trigger.h>
+#include <tf2_ros/buffer.h>
+#include <tf2_ros/transform_listener.h>
+
+#include <Eigen/Geometry>
+#include <string>
+
+#include "map_ros_config.h"
+#include "ssma_map/mobility_map.h"
+#include "ssma_msgs/MobilityEstimate.h"
+
+namespace ssma_map {
+
+class MapNode {
+ public:
+  /// Reads and validates the private parameters and loads `load_path` if set. Throws
+  /// ConfigError naming a bad key, std::runtime_error when the map file is refused.
+  MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh);
+
+ private:
+  /// Per-input accounting, published on /diagnostics.
+  struct InputCount {
+    uint64_t received = 0;
+    uint64_t used = 0;
+    uint64_t no_transform = 0;  //!< skipped: the transform was not available in time
+    uint64_t malformed = 0;     //!< skipped: bad encoding, empty frame id, invalid values
+  };
+
+  void onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg);
+  void onVisual(const sensor_msgs::Image::ConstPtr& msg);
+  void onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg);
+  bool onSave(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
+  bool onClear(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
+  void publishProducts();
+  void publishMarkers();
+  void publishDiagnostics();
+  /// map <- frame at stamp; false (and counted in `count`) when it is not available in time.
+  bool lookup(const std::string& frame, const ros::Time& stamp, Eigen::Isometry3d* out, InputCount* count,
+              const char* input);
+  std::string mapBase() const;
+
+  NodeConfig cfg_;
+  MobilityMap map_;
+  tf2_ros::Buffer tf_buffer_;
+  tf2_ros::TransformListener tf_listener_;
+  ros::Subscriber proprio_sub_, visual_sub_, cloud_sub_;
+  ros::Publisher grid_pub_, cost_pub_, marker_pub_, diag_pub_;
+  ros::ServiceServer save_srv_, clear_srv_;
+  ros::Timer publish_timer_, diag_timer_;
+  InputCount proprio_, visual_, cloud_;
+  uint64_t points_ = 0, nonfinite_points_ = 0, last_no_transform_ = 0;
+  double cloud_seconds_ = 0.0;
+  bool dirty_ = false;  //!< the map changed since the products were last published
+  std::vector<uint8_t> scratch_;
+};
+
+}  // namespace ssma_map

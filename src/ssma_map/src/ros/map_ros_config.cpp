@@ -1,0 +1,36 @@
+#include "map_ros_config.h"
+
+#include "ssma_map/config_loader.h"
+
+namespace ssma_map {
+
+const std::set<std::string>& nodeConfigKeys() {
+  static const std::set<std::string> keys = {"map_frame", "publish_rate", "tf_timeout", "sensor_frame",
+                                             "map_path",  "load_path",    "visual",     "markers"};
+  return keys;
+}
+
+NodeConfig loadNodeConfig(const YAML::Node& root) {
+  NodeConfig c;
+  YamlReader top(root, "");
+  top.string("map_frame", &c.map_frame, true);
+  top.number("publish_rate", &c.publish_rate, 0.01, 100.0);
+  top.number("tf_timeout", &c.tf_timeout, 0.0, 10.0);
+  top.string("sensor_frame", &c.sensor_frame);
+  top.string("map_path", &c.map_path);
+  top.string("load_path", &c.load_path);
+  YamlReader v(top.child("visual"), "visual");
+  v.number("resolution", &c.visual_resolution, 1e-3, 10.0);
+  v.number("x_min", &c.visual_x_min, -1000.0, 1000.0);
+  v.number("y_min", &c.visual_y_min, -1000.0, 1000.0);
+  v.number("ground_z", &c.visual_ground_z, -100.0, 100.0);
+  v.rejectUnknown();
+  YamlReader m(top.child("markers"), "markers");
+  m.boolean("enabled", &c.markers);
+  m.integer("max_voxels", &c.max_marker_voxels, 0, 10000000);
+  m.rejectUnknown();
+  // The remaining top-level keys are the core's; loadMapConfig checks those.
+  return c;
+}
+
+}  // namespace ssma_map

@@ -1,0 +1,283 @@
+// MobilityMap: fusion rules, BEV geometry, surface placement, 2D products, save/load.
+#include <gtest/gtest.h>
+#include <octomap/OcTree.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "ssma_map/mobility_map.h"
+
+using namespace ssma_map;
+
+namespace {
+
+Eigen::Isometry3d pose(double x, double y, double z, double yaw) {
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.translation() = Eigen::Vector3d(x, y, z);
+  t.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  return t;
+}
+
+// Class grid cell containing (x, y): {class, P(class)}; class -2 when outside the grid.
+std::pair<int, float> at(const ClassGrid& g, double x, double y) {
+  const long c = std::lround((x - g.spec.origin_x) / g.spec.resolution);
+  const long r = std::lround((y - g.spec.origin_y) / g.spec.resolution);
+  if (c < 0 || r < 0 || c >= g.spec.width || r >= g.spec.height) return {-2, 0.0f};
+  const size_t i = static_cast<size_t>(r) * g.spec.width + c;
+  return {g.classes[i], g.classes[i] < 0 ? 0.0f : g.probabilities[3 * i + g.classes[i]]};
+}
+
+// Flat ground at voxel height `z` over [x0, x1] x [y0, y1], seen a few times from 2 m above.
+void insertGround(MobilityMap& map, double x0, double x1, double y0, double y1, double z) {
+  std::vector<Eigen::Vector3f> pts;
+  for (double x = x0 + 0.05; x < x1; x += 0.1)
+    for (double y = y0 + 0.05; y < y1; y += 0.1) pts.emplace_back(x, y, z);
+  for (int i = 0; i < 4; ++i) map.insertPointCloud(pts, Eigen::Vector3d(0.5 * (x0 + x1), 0.5 * (y0 + y1), z + 2.0));
+}
+
+// A BEV of `rows` x `cols` pixels, all with the same probabilities.
+std::vector<float> uniformBev(int rows, int cols, const std::array<float, 3>& p) {
+  std::vector<float> v(3 * rows * cols);
+  for (int i = 0; i < rows * cols; ++i) std::copy(p.begin(), p.end(), v.begin() + 3 * i);
+  return v;
+}
+
+BevGrid bevGrid(int rows, int cols, const std::vector<float>& probs, double x_min, double y_min) {
+  BevGrid g;
+  g.rows = rows;
+  g.cols = cols;
+  g.resolution = 0.1;
+  g.x_min = x_min;
+  g.y_min = y_min;
+  g.probs = probs.data();
+  return g;
+}
+
+std::string tempDir(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() / ("ssma_map_test_" + name + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir.string();
+}
+
+}  // namespace
+
+TEST(MobilityMap, ProprioceptiveEvidenceGivesItsClassUnderTheFootprint) {
+  MobilityMap map;
+  const size_t n = map.addProprioceptive(pose(1.0, 2.0, 0.17, 0.5), {0.8f, 0.15f, 0.05f});
+  EXPECT_NEAR(static_cast<double>(n), 1.30 * 0.77 / 0.01, 12.0);  // footprint area in columns
+  const ClassGrid g = map.classGrid(map.exploredGridSpec());
+  const auto [cls, p] = at(g, 1.05, 2.05);
+  EXPECT_EQ(cls, 0);
+  // One update of weight 1 from a uniform prior: the posterior is the estimate itself.
+  EXPECT_NEAR(p, 0.8f, 0.02f);
+  const size_t i = static_cast<size_t>(std::lround((2.05 - g.spec.origin_y) / 0.1)) * g.spec.width +
+                   std::lround((1.05 - g.spec.origin_x) / 0.1);
+  EXPECT_NEAR(g.probabilities[3 * i + 1], 0.15f, 0.01f);
+  EXPECT_EQ(g.sources[i], kSourceProprio);
+  // The bounding box's corners lie outside the rotated footprint: unexplored, unknown cost.
+  EXPECT_EQ(g.classes[0], -1);
+  EXPECT_EQ(g.explored[0], 0);
+  EXPECT_EQ(map.costGrid(g)[0], -1);
+  // Ahead of the vehicle, outside the grid altogether.
+  EXPECT_EQ(at(g, 3.0, 3.5).first, -2);
+}
+
+TEST(MobilityMap, ProprioceptionOutweighsConflictingVisualEvidence) {
+  MobilityMap map;
+  const std::vector<float> high = uniformBev(20, 20, {0.05f, 0.05f, 0.9f});
+  // The BEV covers x in [0, 2], y in [-1, 1] around a frame at (5, 0).
+  for (int i = 0; i < 40; ++i) map.addVisual(pose(5.0, 0.0, 0.0, 0.0), bevGrid(20, 20, high, 0.0, -1.0));
+  ClassGrid g = map.classGrid(map.exploredGridSpec());
+  EXPECT_EQ(at(g, 6.05, 0.05).first, 2);
+  // Visual evidence alone saturates at visual_clamp (2 nats): P = 1 / (1 + 2 exp(-2)).
+  EXPECT_NEAR(at(g, 6.05, 0.05).second, 1.0 / (1.0 + 2.0 * std::exp(-2.0)), 0.02);
+  // The vehicle drives onto the patch and feels low mobility.
+  for (int i = 0; i < 5; ++i) map.addProprioceptive(pose(6.0, 0.0, 0.17, 0.0), {0.8f, 0.1f, 0.1f});
+  g = map.classGrid(map.exploredGridSpec());
+  EXPECT_EQ(at(g, 6.05, 0.05).first, 0);
+  EXPECT_GT(at(g, 6.05, 0.05).second, 0.95f);
+  // Many more frames of the camera disagreeing do not overturn it.
+  for (int i = 0; i < 60; ++i) map.addVisual(pose(5.0, 0.0, 0.0, 0.0), bevGrid(20, 20, high, 0.0, -1.0));
+  g = map.classGrid(map.exploredGridSpec());
+  EXPECT_EQ(at(g, 6.05, 0.05).first, 0);
+  EXPECT_EQ(at(g, 6.05, 0.95).first, 2);  // beside the footprint the camera still rules
+}
+
+TEST(MobilityMap, BevPixelsLandWhereTheConventionSays) {
+  MobilityMap map;
+  const int rows = 40, cols = 20;
+  std::vector<float> p = uniformBev(rows, cols, {0.9f, 0.05f, 0.05f});  // near half: low
+  for (int r = 0; r < 20; ++r)                                          // far half: high
+    for (int c = 0; c < cols; ++c) p[3 * (r * cols + c) + 0] = 0.05f, p[3 * (r * cols + c) + 2] = 0.9f;
+  for (int r = 20; r < rows; ++r)  // near-left quadrant: medium
+    for (int c = 0; c < 10; ++c) p[3 * (r * cols + c) + 0] = 0.05f, p[3 * (r * cols + c) + 1] = 0.9f;
+  std::vector<uint8_t> valid(rows * cols, 1);
+  valid[(rows - 1) * cols + cols - 1] = 0;  // nearest-right pixel not observed
+  BevGrid bev = bevGrid(rows, cols, p, 2.0, -1.0);
+  bev.valid = valid.data();
+  // BEV frame at (10, 20) facing +y: BEV x (ahead) is map +y, BEV y (left) is map -x.
+  map.addVisual(pose(10.0, 20.0, 0.0, M_PI / 2), bev);
+  const ClassGrid g = map.classGrid(map.exploredGridSpec());
+  EXPECT_EQ(at(g, 10.05, 25.05).first, 2);   // 5 m ahead
+  EXPECT_EQ(at(g, 10.55, 23.05).first, 0);   // 3 m ahead, 0.55 m right
+  EXPECT_EQ(at(g, 9.45, 23.05).first, 1);    // 3 m ahead, 0.55 m left
+  EXPECT_EQ(at(g, 10.95, 22.05).first, -1);  // the unobserved pixel
+  EXPECT_EQ(at(g, 10.05, 21.55).first, -2);  // nearer than x_min: not in the grid
+  // The same frame limited to 4.5 m only reaches the near rows.
+  MobilityMap near;
+  near.addVisual(pose(10.0, 20.0, 0.0, M_PI / 2), bev, 0.3, 4.5);
+  const GridSpec s = near.exploredGridSpec();
+  EXPECT_LT(s.origin_y + (s.height - 1) * s.resolution, 24.55);
+}
+
+TEST(MobilityMap, NonFiniteOrEmptyProbabilitiesAreSkipped) {
+  MobilityMap map;
+  std::vector<float> p = uniformBev(10, 10, {0.2f, 0.2f, 0.6f});
+  p[0] = std::numeric_limits<float>::quiet_NaN();
+  p[3] = p[4] = p[5] = 0.0f;
+  EXPECT_EQ(map.addVisual(pose(0, 0, 0, 0), bevGrid(10, 10, p, 1.0, 0.0)), 98u);
+  EXPECT_EQ(map.addProprioceptive(pose(0, 0, 0.17, 0), {NAN, 0.5f, 0.5f}), 0u);
+}
+
+TEST(MobilityMap, EvidenceGoesToTheOccupiedGroundVoxel) {
+  MobilityMap map;
+  insertGround(map, -2.0, 2.0, -2.0, 2.0, 0.55);
+  // The pose puts the footprint plane 0.12 m above the mapped ground: within surface_search.
+  map.addProprioceptive(pose(0.0, 0.0, 0.55 + 0.17 + 0.12, 0.0), {0.1f, 0.8f, 0.1f});
+  const MobilityOcTree& t = map.tree();
+  const MobilityOcTreeNode* ground = t.search(0.05, 0.05, 0.55);
+  ASSERT_NE(ground, nullptr);
+  EXPECT_TRUE(t.isNodeOccupied(ground));
+  EXPECT_EQ(ground->sources(), kSourceProprio);
+  const MobilityOcTreeNode* above = t.search(0.05, 0.05, 0.65);
+  EXPECT_TRUE(above == nullptr || !above->hasEvidence());
+  EXPECT_EQ(at(map.classGrid(map.exploredGridSpec()), 0.05, 0.05).first, 1);
+}
+
+TEST(MobilityMap, CostGridWeighsClassCosts) {
+  MapConfig c;
+  MobilityMap expected(c);
+  expected.addProprioceptive(pose(0, 0, 0.17, 0), {0.8f, 0.15f, 0.05f});
+  ClassGrid g = expected.classGrid(expected.exploredGridSpec());
+  const size_t i = static_cast<size_t>(std::lround((0.05 - g.spec.origin_y) / 0.1)) * g.spec.width +
+                   std::lround((0.05 - g.spec.origin_x) / 0.1);
+  EXPECT_NEAR(expected.costGrid(g)[i], 0.8 * 90 + 0.15 * 40 + 0.05 * 5, 1.5);
+  c.grid.expected_cost = false;
+  MobilityMap by_class(c);
+  by_class.addProprioceptive(pose(0, 0, 0.17, 0), {0.8f, 0.15f, 0.05f});
+  g = by_class.classGrid(by_class.exploredGridSpec());
+  EXPECT_EQ(by_class.costGrid(g)[i], 90);
+}
+
+TEST(MobilityMap, CoarserGridAveragesColumnsOnTheAnchorLattice) {
+  MapConfig c;
+  c.grid.resolution = 0.25;
+  c.grid.anchor_x = -50.0;
+  c.grid.anchor_y = -50.0;
+  MobilityMap map(c);
+  map.addProprioceptive(pose(3.0, 4.0, 0.17, 0.0), {0.1f, 0.1f, 0.8f});
+  const GridSpec s = map.exploredGridSpec();
+  EXPECT_DOUBLE_EQ(s.resolution, 0.25);
+  EXPECT_NEAR(std::remainder(s.origin_x + 50.0, 0.25), 0.0, 1e-9);
+  EXPECT_NEAR(std::remainder(s.origin_y + 50.0, 0.25), 0.0, 1e-9);
+  EXPECT_NEAR(s.width * 0.25, 1.30, 0.5);
+  const auto [cls, p] = at(map.classGrid(s), 3.0, 4.0);
+  EXPECT_EQ(cls, 2);
+  EXPECT_NEAR(p, 0.8f, 0.02f);
+}
+
+TEST(MobilityMap, SaveLoadRoundTripsClassesAndOccupancy) {
+  MobilityMap map;
+  insertGround(map, -3.0, 3.0, -3.0, 3.0, 0.05);
+  map.addProprioceptive(pose(0.0, 0.0, 0.22, 0.2), {0.1f, 0.7f, 0.2f});
+  const std::vector<float> high = uniformBev(20, 20, {0.1f, 0.1f, 0.8f});
+  map.addVisual(pose(0.5, 0.0, 0.05, 0.0), bevGrid(20, 20, high, 1.0, -1.0));
+  const std::string dir = tempDir("roundtrip");
+  std::string error;
+  ASSERT_TRUE(map.save(dir + "/sub/map", &error)) << error;
+  ASSERT_TRUE(std::filesystem::exists(dir + "/sub/map.ot"));
+  ASSERT_TRUE(std::filesystem::exists(dir + "/sub/map.bt"));
+  for (const auto& e : std::filesystem::directory_iterator(dir + "/sub"))
+    EXPECT_EQ(e.path().string().find(".tmp"), std::string::npos) << "left over: " << e.path();
+
+  MobilityMap loaded;
+  ASSERT_TRUE(loaded.load(dir + "/sub/map.ot", &error)) << error;
+  EXPECT_EQ(loaded.tree().size(), map.tree().size());
+  const GridSpec s = map.exploredGridSpec();
+  ASSERT_TRUE(loaded.exploredGridSpec().sameAs(s));
+  const ClassGrid a = map.classGrid(s), b = loaded.classGrid(s);
+  EXPECT_EQ(a.classes, b.classes);
+  EXPECT_EQ(a.probabilities, b.probabilities);
+  EXPECT_EQ(at(b, 0.05, 0.05).first, 1);
+  EXPECT_EQ(at(b, 2.55, 0.05).first, 2);
+
+  octomap::OcTree bt(0.1);
+  ASSERT_TRUE(bt.readBinary(dir + "/sub/map.bt"));
+  EXPECT_EQ(bt.size(), map.tree().size());
+  EXPECT_TRUE(bt.isNodeOccupied(bt.search(1.05, 1.05, 0.05)));
+  EXPECT_FALSE(bt.isNodeOccupied(bt.search(1.05, 1.05, 1.05)));
+
+  // A corrupt file is refused with a reason and leaves the loaded map as it was.
+  std::string bytes;
+  {
+    std::ifstream in(dir + "/sub/map.ot", std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  std::ofstream(dir + "/bad.ot", std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+  error.clear();
+  EXPECT_FALSE(loaded.load(dir + "/bad.ot", &error));
+  EXPECT_NE(error.find("bad.ot"), std::string::npos);
+  EXPECT_NE(error.find("truncated"), std::string::npos) << error;
+  EXPECT_EQ(loaded.classGrid(s).classes, a.classes);
+  EXPECT_FALSE(loaded.load(dir + "/missing.ot", &error));
+  MapConfig coarse;
+  coarse.resolution = 0.2;
+  coarse.grid.resolution = 0.2;
+  MobilityMap other(coarse);
+  EXPECT_FALSE(other.load(dir + "/sub/map.ot", &error));
+  EXPECT_NE(error.find("resolution"), std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(MobilityMap, ExportedClassGridHasTheGroundTruthLayout) {
+  MobilityMap map;
+  map.addProprioceptive(pose(0.0, 0.0, 0.17, 0.0), {0.9f, 0.05f, 0.05f});  // low at y = 0
+  map.addProprioceptive(pose(0.0, 3.0, 0.17, 0.0), {0.05f, 0.05f, 0.9f});  // high at y = 3
+  const ClassGrid g = map.classGrid(map.exploredGridSpec());
+  const std::string dir = tempDir("export");
+  saveClassGrid(g, dir);
+  const cv::Mat cls = cv::imread(dir + "/mobility_class.png", cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(cls.rows, g.spec.height);
+  ASSERT_EQ(cls.cols, g.spec.width);
+  ASSERT_EQ(cls.type(), CV_8UC1);
+  const int col = static_cast<int>(std::lround((0.05 - g.spec.origin_x) / 0.1));
+  auto row_of = [&](double y) {
+    return g.spec.height - 1 - static_cast<int>(std::lround((y - g.spec.origin_y) / 0.1));
+  };
+  EXPECT_EQ(cls.at<uint8_t>(row_of(3.05), col), 2);  // image row 0 is the largest y
+  EXPECT_EQ(cls.at<uint8_t>(row_of(0.05), col), 0);
+  EXPECT_EQ(cls.at<uint8_t>(row_of(1.55), col), 255);
+  const cv::Mat explored = cv::imread(dir + "/mobility_explored.png", cv::IMREAD_UNCHANGED);
+  EXPECT_EQ(explored.at<uint8_t>(row_of(1.55), col), 0);
+  EXPECT_EQ(explored.at<uint8_t>(row_of(3.05), col), 255);
+  EXPECT_EQ(std::filesystem::file_size(dir + "/mobility_probs.npy"),
+            128u + 12u * static_cast<size_t>(g.spec.width) * g.spec.height);
+  std::ifstream yaml(dir + "/mobility.yaml");
+  const std::string text((std::istreambuf_iterator<char>(yaml)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("width: " + std::to_string(g.spec.width)), std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(MobilityMap, ClearForgetsEverything) {
+  MobilityMap map;
+  insertGround(map, 0.0, 1.0, 0.0, 1.0, 0.05);
+  map.addProprioceptive(pose(0.5, 0.5, 0.22, 0.0), {0.9f, 0.05f, 0.05f});
+  EXPECT_GT(map.stats().explored_area_m2, 0.5);
+  map.clear();
+  EXPECT_EQ(map.tree().size(), 0u);
+  EXPECT_EQ(map.exploredGridSpec().width, 0);
+  EXPECT_EQ(map.stats().explored_area_m2, 0.0);
+}
