@@ -14,11 +14,13 @@ from ssma_learning.datasets import (  # noqa: E402
     SimArrays,
     SimSource,
     build_sim_dataset,
+    build_sim_windows,
     load_sim_dataset,
     wheel_surface_speed,
+    window_features,
 )
 from ssma_learning.features import Normalization, SimFeatureConfig, roll_pitch, sliding_windows  # noqa: E402
-from ssma_learning.labeling import LabelerConfig, Mobility  # noqa: E402
+from ssma_learning.labeling import GoNoGoLabeler, LabelerConfig, Mobility  # noqa: E402
 from ssma_learning.timebase import hold, interpolate, sample_rate  # noqa: E402
 
 
@@ -100,6 +102,17 @@ def test_sim_windows_are_labeled_time_aligned_and_saved_with_statistics(tmp_path
     assert data.labels[8] == Mobility.LOW and data.labels[7] == Mobility.HIGH
     stored = json.loads((tmp_path / "dataset.json").read_text())["normalization"]
     np.testing.assert_allclose(stored["mean"][7], np.mean(data.features[:, :, 7]), rtol=1e-5)
+
+
+def test_window_features_of_any_start_match_the_builder():
+    arrays = sim_arrays()
+    built = build_sim_windows(arrays, GoNoGoLabeler(), SimFeatureConfig(), rate=100.0)
+    # Window 8 (4.0 s) as the builder cut it, and the newest one as an online node takes
+    # it: 100 samples ending at the last IMU stamp (7.99 s).
+    x = window_features(arrays, SimFeatureConfig(), np.array([4.0, 7.99 - 0.99]), 100, 100.0)
+    np.testing.assert_allclose(x[0], built.features[8])
+    np.testing.assert_allclose(x[1][:, 8], 10.5)  # stuck: full torque
+    assert x.dtype == np.float32 and x.shape == (2, 100, 9)
 
 
 def test_wheel_surface_speed():

@@ -22,6 +22,9 @@ class Command:
 COMMANDS = (
     Command("scenario", "ssma_eval.scenario", "run the headless scenario into results/"),
     Command("summary", "ssma_eval.bag_summary", "summarize the simulated run in a bag"),
+    Command("dataset", "ssma_learning.ros.dataset_command", "labeled proprioceptive windows from sim bags"),
+    Command("train-lstm", "ssma_learning.commands", "train the proprioceptive LSTM (sim or BorealTC logs)"),
+    Command("train-cnn", "ssma_learning.ros.cnn_command", "train the BEV segmentation CNN on bev-dataset runs"),
     Command("bev-dataset", "ssma_learning.ros.bev_command", "bird's-eye-view images and masks from runs"),
 )
 

@@ -87,6 +87,30 @@ def wheel_surface_speed(wheel_rpm: np.ndarray, wheel_radius: float) -> np.ndarra
     return rpm * 2.0 * np.pi * wheel_radius / 60.0
 
 
+def window_features(
+    arrays: SimArrays,
+    features: SimFeatureConfig,
+    starts: np.ndarray,
+    window: int,
+    rate: float,
+) -> np.ndarray:
+    """(N, window, F) float32: the features of the windows that start at ``starts`` (s),
+    ``window`` samples at ``rate`` Hz each. The offline builder and an online node share
+    this, so that a window is the same either way."""
+    t_imu = check_times(arrays.t_imu, "t_imu")
+    t_state = check_times(arrays.t_state, "t_state")
+    needed = {name for name in features.names if name in arrays.state}
+    state_on_imu = {
+        name: resample(t_state, arrays.state[name], t_imu, "hold" if name in HELD_STATE_FIELDS else "linear")
+        for name in needed
+    }
+    per_sample = sim_features(arrays.imu, state_on_imu, features.names)
+    starts = np.asarray(starts, dtype=float).reshape(-1)
+    grid = starts[:, None] + np.arange(window)[None, :] / rate
+    x = interpolate(t_imu, per_sample, grid.ravel())
+    return x.reshape(starts.size, window, len(features.names)).astype(np.float32)
+
+
 def build_sim_windows(
     arrays: SimArrays,
     labeler: GoNoGoLabeler,
@@ -96,27 +120,19 @@ def build_sim_windows(
 ) -> SimWindows:
     """The labeled windows of one stream. ``rate`` (Hz) is the feature time base;
     ``wheel_radius`` (m, > 0) passes the wheel speed to the labeler's wheel-spin rule."""
-    t_imu = check_times(arrays.t_imu, "t_imu")
-    t_state = check_times(arrays.t_state, "t_state")
     state = arrays.state
     wheel = None
     if wheel_radius > 0 and "wheel_rpm" in state:
         wheel = wheel_surface_speed(state["wheel_rpm"], wheel_radius)
     accel = np.asarray(arrays.imu["linear_acceleration"], dtype=float)
-    result = labeler.label(t_imu, accel[:, 2], t_state, state["accelerator"], state["motor_torque"], wheel)
+    result = labeler.label(
+        arrays.t_imu, accel[:, 2], arrays.t_state, state["accelerator"], state["motor_torque"], wheel
+    )
     windows = result.windows
     keep = np.flatnonzero(windows.valid)
-
-    state_on_imu = {
-        name: resample(t_state, values, t_imu, "hold" if name in HELD_STATE_FIELDS else "linear")
-        for name, values in state.items()
-    }
-    per_sample = sim_features(arrays.imu, state_on_imu, features.names)
     length = int(round(labeler.config.window * rate))
-    grid = windows.start[keep, None] + np.arange(length)[None, :] / rate
-    x = interpolate(t_imu, per_sample, grid.ravel()).reshape(keep.size, length, len(features.names))
     return SimWindows(
-        features=x.astype(np.float32),
+        features=window_features(arrays, features, windows.start[keep], length, rate),
         mobility=windows.mobility[keep].astype(np.int64),
         cause=windows.cause[keep].astype(np.int64),
         start=windows.start[keep],

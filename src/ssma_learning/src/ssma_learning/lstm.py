@@ -47,8 +47,6 @@ class ConvGRUConfig:
     hidden: int = 48  #: GRU units per direction
     bidirectional: bool = True
     dropout: float = 0.2  #: before the output layer
-    spectrum: int = 0  #: width of a log-magnitude spectrum branch (per-channel |rfft|); 0: none
-    spectrum_bins: int = 16  #: spectrum bins kept per channel (averaged in equal bands)
 
     def __post_init__(self) -> None:
         if not len(self.channels) == len(self.kernels) == len(self.strides):
@@ -69,26 +67,15 @@ class ConvGRU(nn.Module):
             c_in = c_out
         self.conv = nn.Sequential(*layers)
         self.gru = nn.GRU(c_in, config.hidden, batch_first=True, bidirectional=config.bidirectional)
-        width = 2 * config.hidden * (2 if config.bidirectional else 1)
-        self.spectrum = None
-        if config.spectrum > 0:
-            self.bins = config.spectrum_bins
-            self.spectrum = nn.Sequential(
-                nn.LayerNorm(n_features * self.bins), nn.Linear(n_features * self.bins, config.spectrum), nn.GELU()
-            )
-            width += config.spectrum
+        width = config.hidden * (2 if config.bidirectional else 1)
         self.dropout = nn.Dropout(config.dropout)
-        self.out = nn.Linear(width, n_classes)
+        self.out = nn.Linear(2 * width, n_classes)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         z = self.conv(x.transpose(1, 2)).transpose(1, 2)
         seq, _ = self.gru(z)
-        parts = [seq.mean(dim=1), seq.amax(dim=1)]
-        if self.spectrum is not None:
-            magnitude = torch.fft.rfft(x - x.mean(dim=1, keepdim=True), dim=1).abs()[:, 1:]  # (B, T/2, F)
-            bands = nn.functional.adaptive_avg_pool1d(magnitude.transpose(1, 2), self.bins)  # (B, F, bins)
-            parts.append(self.spectrum(torch.log1p(bands).flatten(1)))
-        return self.out(self.dropout(torch.cat(parts, dim=1)))
+        pooled = torch.cat([seq.mean(dim=1), seq.amax(dim=1)], dim=1)
+        return self.out(self.dropout(pooled))
 
 
 #: Model kind -> (config class, module class); a checkpoint names its kind.

@@ -85,12 +85,13 @@ def bag_source(path: str | pathlib.Path) -> SimSource:
     """A dataset source reading one bag lazily; its group is its world seed."""
     path = pathlib.Path(path)
     seed = run_seed(path)
-    name = path.stem if seed is None else f"seed{seed}-{path.stem}"
+    # collect.bag of a scenario run is named after its run folder (unique per run).
+    name = path.parent.name if path.stem == "collect" and path.parent.name else path.stem
     return SimSource(name=name, load=lambda: read_bag_arrays(path), group=f"world{seed}" if seed is not None
                      else name, seed=seed, path=str(path))
 
 
-def _matrix(transform) -> np.ndarray:
+def transform_matrix(transform) -> np.ndarray:
     """4x4 of a geometry_msgs/Transform."""
     q, t = transform.rotation, transform.translation
     x, y, z, w = q.x, q.y, q.z, q.w
@@ -119,7 +120,7 @@ def read_camera_geometry(path: str | pathlib.Path, info_topic: str = "/camera/ca
                     info = msg
                 elif topic == "/tf_static":
                     for tf in msg.transforms:
-                        edges[tf.child_frame_id] = (tf.header.frame_id, _matrix(tf.transform))
+                        edges[tf.child_frame_id] = (tf.header.frame_id, transform_matrix(tf.transform))
                 if info is not None and len(edges) >= 2 and info.header.frame_id in edges:
                     break
     except Exception as err:

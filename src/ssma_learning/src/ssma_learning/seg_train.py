@@ -1,0 +1,288 @@
+"""Training and evaluation of the BEV segmenter; its checkpoint. ROS-free.
+
+The loss is the paper's eq. 23, class-weighted cross-entropy over labeled pixels only:
+IGNORE (unlabeled, invalid, obstacle) pixels add nothing, which is what lets weak and
+partial masks train the network. Class weights are inverse label frequencies of the
+training masks, normalised to a mean of 1 over the classes present. Metrics count
+labeled pixels: per-class recall and IoU, and their means over the classes present.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import pathlib
+import pickle
+import sys
+import zipfile
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from ssma_learning.bev import BevConfig
+from ssma_learning.bev_labels import IGNORE
+from ssma_learning.segmentation import CLASS_NAMES, MobileNetSegmenter, SegmentationConfig, images_to_tensor
+
+FORMAT = "ssma_learning.segmentation/1"
+#: Fig. 19: red low, yellow medium, green high (RGB); invalid cells grey.
+CLASS_COLOURS = np.array([[220, 30, 30], [240, 220, 20], [30, 190, 40]], np.uint8)
+INVALID_GREY = np.array([128, 128, 128], np.uint8)
+
+
+@dataclasses.dataclass(frozen=True)
+class SegTrainConfig:
+    epochs: int = 20
+    batch_size: int = 8
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    seed: int = 0
+    flip: bool = True  #: horizontal flip of image and mask (left/right has no meaning for terrain)
+    brightness: float = 0.1  #: +- fraction of multiplicative brightness jitter (lighting of the sim varies)
+    progress: bool = True
+
+
+class SegCheckpointError(RuntimeError):
+    """A segmentation checkpoint that is missing, unreadable or not one of ours; names the path."""
+
+
+def class_weights(masks: np.ndarray, num_classes: int = 3) -> torch.Tensor:
+    """Inverse-frequency weights of the labeled pixels, mean 1 over the classes present (0 if absent)."""
+    counts = np.array([(masks == k).sum() for k in range(num_classes)], float)
+    present = counts > 0
+    w = np.zeros(num_classes)
+    w[present] = counts[present].sum() / counts[present]
+    if present.any():
+        w[present] /= w[present].mean()
+    return torch.tensor(w, dtype=torch.float32)
+
+
+def segmentation_loss(logits: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Eq. 23 normalised by the summed weights of the labeled pixels (PyTorch's weighted mean)."""
+    if not (target != IGNORE).any():
+        return logits.sum() * 0.0  # keeps the graph; a batch with no labels teaches nothing
+    return F.cross_entropy(logits, target.long(), weight=weights, ignore_index=IGNORE)
+
+
+def confusion(pred: np.ndarray, target: np.ndarray, num_classes: int = 3) -> np.ndarray:
+    """(C, C) pixel counts, rows the truth, columns the prediction, over labeled pixels."""
+    m = target != IGNORE
+    return np.bincount(target[m].astype(np.int64) * num_classes + pred[m], minlength=num_classes**2).reshape(
+        num_classes, num_classes
+    )
+
+
+def metrics_of(cm: np.ndarray, names=CLASS_NAMES) -> dict:
+    """Recall and IoU per class in percent (None where the class never occurs) and their means."""
+    tp = np.diag(cm).astype(float)
+    rows, cols = cm.sum(1).astype(float), cm.sum(0).astype(float)
+    present = rows > 0
+    recall = np.where(present, tp / np.maximum(rows, 1), np.nan) * 100
+    iou = np.where(present, tp / np.maximum(rows + cols - tp, 1), np.nan) * 100
+
+    def pct(v):
+        return None if np.isnan(v) else round(float(v), 2)
+
+    per = {n: {"recall": pct(recall[k]), "iou": pct(iou[k]), "pixels": int(rows[k])} for k, n in enumerate(names)}
+    return {
+        "classes": per,
+        "mean_recall": round(float(np.nanmean(recall)), 2) if present.any() else None,
+        "mean_iou": round(float(np.nanmean(iou)), 2) if present.any() else None,
+        "accuracy": round(float(tp.sum() / max(cm.sum(), 1) * 100), 2),
+        "pixels": int(cm.sum()),
+    }
+
+
+def predict(model: MobileNetSegmenter, images: np.ndarray, batch_size: int = 16) -> np.ndarray:
+    """Class ids (N, H, W) uint8 of uint8 RGB images (N, H, W, 3)."""
+    model.eval()
+    out = []
+    with torch.no_grad():
+        for i in range(0, len(images), batch_size):
+            out.append(model(images_to_tensor(images[i : i + batch_size])).argmax(1).to(torch.uint8).numpy())
+    return np.concatenate(out) if out else np.zeros((0,) + images.shape[1:3], np.uint8)
+
+
+def evaluate(
+    model: MobileNetSegmenter, images: np.ndarray, masks: np.ndarray, weights: torch.Tensor, batch_size: int = 16
+) -> tuple[float, np.ndarray]:
+    """(mean loss, confusion matrix) of a labeled set."""
+    model.eval()
+    losses, cm = [], np.zeros((3, 3), np.int64)
+    with torch.no_grad():
+        for i in range(0, len(images), batch_size):
+            logits = model(images_to_tensor(images[i : i + batch_size]))
+            target = torch.from_numpy(masks[i : i + batch_size])
+            losses.append(float(segmentation_loss(logits, target, weights)))
+            cm += confusion(logits.argmax(1).numpy(), masks[i : i + batch_size])
+    return (float(np.mean(losses)) if losses else float("nan")), cm
+
+
+def _augment(x: torch.Tensor, y: torch.Tensor, cfg: SegTrainConfig, gen: torch.Generator):
+    if cfg.flip:
+        flip = torch.rand(len(x), generator=gen) < 0.5
+        x[flip], y[flip] = x[flip].flip(-1), y[flip].flip(-1)
+    if cfg.brightness > 0:
+        scale = 1 + (torch.rand(len(x), 1, 1, 1, generator=gen) * 2 - 1) * cfg.brightness
+        x = (x * scale).clamp_(0, 1)
+    return x, y
+
+
+def train_segmenter(
+    model: MobileNetSegmenter,
+    images: np.ndarray,
+    masks: np.ndarray,
+    cfg: SegTrainConfig,
+    val: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+) -> dict:
+    """Trains ``model`` in place on (N, H, W, 3) uint8 images with (N, H, W) masks. ``val``: name ->
+    (images, masks) evaluated after every epoch. Returns the history (losses per epoch)."""
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    weights = class_weights(masks)
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    history = {"train_loss": [], "val_loss": {k: [] for k in (val or {})}, "class_weights": weights.tolist()}
+    bar = tqdm(range(cfg.epochs), desc="train-cnn", unit="epoch", file=sys.stderr, disable=not cfg.progress)
+    for _ in bar:
+        model.train()
+        order = torch.randperm(len(images), generator=gen).numpy()
+        total, n = 0.0, 0
+        for i in range(0, len(order), cfg.batch_size):
+            idx = np.sort(order[i : i + cfg.batch_size])
+            x, y = _augment(images_to_tensor(images[idx]), torch.from_numpy(masks[idx]).long(), cfg, gen)
+            loss = segmentation_loss(model(x), y, weights)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total, n = total + loss.item() * len(idx), n + len(idx)
+        history["train_loss"].append(total / max(n, 1))
+        postfix = {"train": f"{history['train_loss'][-1]:.3f}"}
+        for name, (vi, vm) in (val or {}).items():
+            history["val_loss"][name].append(evaluate(model, vi, vm, weights)[0])
+            postfix[name] = f"{history['val_loss'][name][-1]:.3f}"
+        bar.set_postfix(postfix)
+    model.eval()
+    return history
+
+
+def overlay(image: np.ndarray, pred: np.ndarray, valid: np.ndarray, alpha: float = 0.45) -> np.ndarray:
+    """Fig. 19: the BEV image beside it with the predicted classes blended over it (RGB uint8)."""
+    colours = CLASS_COLOURS[np.minimum(pred, 2)]
+    blend = (image * (1 - alpha) + colours * alpha).astype(np.uint8)
+    blend[~valid] = INVALID_GREY
+    shown = image.copy()
+    shown[~valid] = INVALID_GREY
+    gap = np.full((image.shape[0], 4, 3), 255, np.uint8)
+    return np.concatenate([shown, gap, blend], axis=1)
+
+
+def confusion_markdown(cm: np.ndarray, title: str, names=CLASS_NAMES) -> str:
+    """Rows the truth, columns the prediction, in percent of each row (as the paper's Table 1)."""
+    rows = cm / np.maximum(cm.sum(1, keepdims=True), 1) * 100
+    lines = [
+        f"### {title}",
+        "",
+        "| truth \\ predicted | " + " | ".join(names) + " | pixels |",
+        "| --- |" + " --- |" * (len(names) + 1),
+    ]
+    for k, n in enumerate(names):
+        lines.append(f"| {n} | " + " | ".join(f"{v:.2f}" for v in rows[k]) + f" | {int(cm[k].sum())} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(
+    out: pathlib.Path, history: dict, cms: dict[str, np.ndarray], overlays: list[np.ndarray], meta: dict
+) -> dict:
+    """metrics.json, loss.png, confusion.md, overlay_XX.png under ``out``; returns the metrics."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = {**meta, **{name: metrics_of(cm) for name, cm in cms.items()}, "history": history}
+    _atomic_text(out / "metrics.json", json.dumps(metrics, indent=2))
+    _atomic_text(
+        out / "confusion.md",
+        "\n".join(confusion_markdown(cm, f"validation, {name} masks (% of row)") for name, cm in cms.items()),
+    )
+    fig, ax = plt.subplots(figsize=(6, 4))
+    epochs = np.arange(1, len(history["train_loss"]) + 1)
+    ax.plot(epochs, history["train_loss"], label="train")
+    for name, v in history["val_loss"].items():
+        ax.plot(epochs, v, label=f"val ({name} masks)")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("weighted cross-entropy")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "loss.png", dpi=100)
+    plt.close(fig)
+    for i, img in enumerate(overlays):
+        cv2.imwrite(str(out / f"overlay_{i:02d}.png"), img[..., ::-1])
+    return metrics
+
+
+def _atomic_text(path: pathlib.Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def save_segmenter(
+    path: str | os.PathLike,
+    model: MobileNetSegmenter,
+    bev: BevConfig,
+    class_names=CLASS_NAMES,
+    meta: dict | None = None,
+) -> pathlib.Path:
+    """Weights + SegmentationConfig + BevConfig + class names, written atomically."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": FORMAT,
+        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "seg_config": dataclasses.asdict(model.config),
+        "bev_config": dataclasses.asdict(bev),
+        "class_names": list(class_names),
+        "meta": meta or {},
+    }
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+@dataclasses.dataclass
+class LoadedSegmenter:
+    model: MobileNetSegmenter  #: in eval mode
+    bev: BevConfig  #: the grid the model was trained on
+    class_names: tuple[str, ...]
+    meta: dict
+
+
+def load_segmenter(path: str | os.PathLike) -> LoadedSegmenter:
+    """The segmenter in ``path``; SegCheckpointError naming the path for a missing, corrupt or foreign file."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise SegCheckpointError(f"no segmentation checkpoint at {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as err:
+        raise SegCheckpointError(f"{path} is not a readable checkpoint (corrupt or truncated?): {err}") from err
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise SegCheckpointError(f"{path} is not an {FORMAT} checkpoint")
+    try:
+        # The weights are in the checkpoint: the ImageNet file it started from is not needed again.
+        cfg = dataclasses.replace(SegmentationConfig(**payload["seg_config"]), imagenet_weights=None)
+        model = MobileNetSegmenter(cfg)
+        model.load_state_dict(payload["state_dict"])
+        bev = BevConfig(**payload["bev_config"])
+        names = tuple(payload["class_names"])
+    except (KeyError, ValueError, TypeError, RuntimeError) as err:
+        raise SegCheckpointError(f"{path}: inconsistent checkpoint: {err}") from err
+    model.eval()
+    return LoadedSegmenter(model, bev, names, payload.get("meta", {}))
