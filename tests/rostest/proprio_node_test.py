@@ -30,8 +30,9 @@ def write_checkpoint(path):
     p = preset("default")
     model = build_model(p.model_kind, p.model, len(FEATURES), 3)
     norm = Normalization(np.zeros(len(FEATURES)), np.ones(len(FEATURES)))
-    save_checkpoint(path, model, p.model_kind, p.model, norm, FEATURES, ("low", "medium", "high"), 100,
-                    meta={"rate": 100.0})
+    save_checkpoint(
+        path, model, p.model_kind, p.model, norm, FEATURES, ("low", "medium", "high"), 100, meta={"rate": 100.0}
+    )
 
 
 class ProprioNodeTest(unittest.TestCase):
@@ -109,7 +110,9 @@ class ProprioNodeTest(unittest.TestCase):
         self.assertFalse([e for e in self.events if e.cause == Cause.NOGO_TORQUE])
         # Window starts fall on the labeler's 0.5 s hops: the GO window may begin up to a hop early.
         back = [e for e in self.events if e.cause == Cause.GO and e.header.stamp.to_sec() > STUCK_TO - 1.0]
-        self.assertTrue(back, f"no GO after the stuck stretch: {[(e.header.stamp.to_sec(), e.cause) for e in self.events]}")
+        self.assertTrue(
+            back, f"no GO after the stuck stretch: {[(e.header.stamp.to_sec(), e.cause) for e in self.events]}"
+        )
 
     def test_nan_sample_counted_on_diagnostics(self):
         values = {}
@@ -120,8 +123,18 @@ class ProprioNodeTest(unittest.TestCase):
         self.assertEqual(values.get("dropped_samples"), "1", values)
 
     def test_missing_checkpoint_stops_the_node(self):
-        proc = subprocess.run(["rosrun", "ssma_learning", "proprio_node.py", "__name:=bad_proprio",
-                               "_checkpoint:=/nonexistent/checkpoint.pt"], capture_output=True, text=True, timeout=60)
+        proc = subprocess.run(
+            [
+                "rosrun",
+                "ssma_learning",
+                "proprio_node.py",
+                "__name:=bad_proprio",
+                "_checkpoint:=/nonexistent/checkpoint.pt",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         self.assertEqual(proc.returncode, 2, proc.stdout + proc.stderr)
         self.assertIn("/nonexistent/checkpoint.pt", proc.stdout + proc.stderr)
 

@@ -194,7 +194,10 @@ class SimTopicsTest(unittest.TestCase):
         env = dict(os.environ)
         proc = subprocess.run(
             ["rosrun", "ssma_sim", "sim_node", "__name:=bad_sim", "/clock:=/bad_clock"],
-            capture_output=True, text=True, timeout=60, env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+            env=env,
         )
         self.assertEqual(proc.returncode, 2, proc.stdout + proc.stderr)
         self.assertIn("vehicle/mass", proc.stdout + proc.stderr)

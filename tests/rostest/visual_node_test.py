@@ -134,7 +134,9 @@ class VisualNodeTest(unittest.TestCase):
         valid = classes != 255
         # The cells in view are exactly those the projector (same camera, ground_z -0.17) finds.
         K = np.array(info.K).reshape(3, 3)
-        expected = BevProjector(K, transform_matrix(camera_tf().transform), (W, H), BEV, ground_z=-0.17).pixel_of_cells()[2]
+        expected = BevProjector(
+            K, transform_matrix(camera_tf().transform), (W, H), BEV, ground_z=-0.17
+        ).pixel_of_cells()[2]
         np.testing.assert_array_equal(valid, expected)
         self.assertTrue(0.3 < valid.mean() < 1.0, valid.mean())
         np.testing.assert_allclose(p[valid].sum(-1), 1.0, atol=1e-4)

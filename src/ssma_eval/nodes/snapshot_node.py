@@ -14,6 +14,7 @@ import time
 
 import rospy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
 from ssma_eval.snapshots import (
     OffscreenRviz,
     SnapshotConfig,

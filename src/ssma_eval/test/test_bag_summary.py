@@ -14,14 +14,13 @@ rospy = pytest.importorskip("rospy")
 nav_msgs = pytest.importorskip("nav_msgs.msg")
 sensor_msgs = pytest.importorskip("sensor_msgs.msg")
 
+from ssma_eval import cli  # noqa: E402
 from ssma_eval.bag_summary import (  # noqa: E402 - after the skips above
     SummaryError,
     distance_driven,
     recover_active_bag,
     summarize_bag,
 )
-
-from ssma_eval import cli  # noqa: E402
 
 REPO = pathlib.Path(__file__).resolve().parents[3]
 VEHICLE_YAML = REPO / "config" / "vehicle.yaml"  # motor_max_torque 11 N m

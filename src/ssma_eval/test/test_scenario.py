@@ -11,6 +11,7 @@ import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "src"))
 
+from ssma_eval import cli, scenario
 from ssma_eval.launch_runner import LaunchRunner, descendants
 from ssma_eval.scenario import (
     ScenarioConfig,
@@ -20,8 +21,6 @@ from ssma_eval.scenario import (
     point_latest,
     ros_environment,
 )
-
-from ssma_eval import cli, scenario
 
 NOW = datetime.datetime(2024, 5, 17, 9, 3, 7)
 

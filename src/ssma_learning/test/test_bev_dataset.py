@@ -1,12 +1,12 @@
 """BEV dataset building: poses at frame stamps place the masks; spacing and saving."""
 
 import numpy as np
+from test_bev import BASE_HEIGHT, HEIGHT, WIDTH, camera
+from test_bev_labels import half_and_half
 
 from ssma_learning.bev import BevConfig, BevProjector
 from ssma_learning.bev_dataset import PoseTrack, build_bev_samples, load_bev_samples, save_bev_samples
 from ssma_learning.bev_labels import IGNORE, WeakLabelConfig, weak_class_map
-from test_bev import BASE_HEIGHT, HEIGHT, WIDTH, camera
-from test_bev_labels import half_and_half
 
 
 def test_drive_towards_a_border_moves_it_down_the_bev():
@@ -23,7 +23,7 @@ def test_drive_towards_a_border_moves_it_down_the_bev():
     assert 9 <= len(samples.stamps) <= 11
     assert np.all(np.diff(samples.poses[:, 0]) >= 1.0 - 1e-9)
     xs, _ = cfg.cell_centres()
-    for full, pose, valid in zip(samples.full, samples.poses, samples.valid):
+    for full, pose, valid in zip(samples.full, samples.poses, samples.valid, strict=True):
         map_x = pose[0] + xs
         seen = valid & (np.abs(map_x) > 0.3)
         assert np.all(full[seen] == np.where(map_x[seen] < 0, 0, 2))

@@ -19,7 +19,7 @@ def half_and_half(obstacle_at=None):
     classes = np.where(x[None, :] < 0, 0, 2).repeat(n, axis=0).astype(np.uint8)
     if obstacle_at is not None:
         ix, iy = (int(round((v - origin) / RES)) for v in obstacle_at)
-        classes[iy - 2: iy + 3, ix - 2: ix + 3] = 100
+        classes[iy - 2 : iy + 3, ix - 2 : ix + 3] = 100
     return GroundTruthMap(classes, origin, origin, RES)
 
 
@@ -77,9 +77,18 @@ def test_load_reads_ssma_sim_ground_truth_layout(tmp_path):
     gt = half_and_half(obstacle_at=(3.0, -4.0))
     cv2.imwrite(str(tmp_path / "terrain_class.png"), gt.classes[::-1])  # top row = largest y
     ny, nx = gt.classes.shape
-    (tmp_path / "terrain.yaml").write_text(yaml.safe_dump({
-        "resolution": RES, "origin_x": gt.origin_x, "origin_y": gt.origin_y, "width": nx, "height": ny,
-        "class_image": "terrain_class.png"}))
+    (tmp_path / "terrain.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "resolution": RES,
+                "origin_x": gt.origin_x,
+                "origin_y": gt.origin_y,
+                "width": nx,
+                "height": ny,
+                "class_image": "terrain_class.png",
+            }
+        )
+    )
     loaded = GroundTruthMap.load(tmp_path)
     assert np.array_equal(loaded.classes, gt.classes)
     assert loaded.lookup(np.array([3.0]), np.array([-4.0]))[0] == 100

@@ -16,6 +16,9 @@ import rospy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
+
+from ssma_msgs.msg import DriveCommand as DriveCommandMsg
+from ssma_msgs.srv import ResetVehicle
 from ssma_sim.driver import (
     SIM_PARAMS,
     DriverConfig,
@@ -25,9 +28,6 @@ from ssma_sim.driver import (
     node_configs,
 )
 from ssma_sim.params import ConfigError
-
-from ssma_msgs.msg import DriveCommand as DriveCommandMsg
-from ssma_msgs.srv import ResetVehicle
 
 
 def read_configs() -> tuple[DriverNodeConfig, DriverConfig]:

@@ -57,7 +57,9 @@ class BevConfig:
 
     def cell_of(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(row, col) as floats of points (x, y) in base_link (inverse of cell_centres)."""
-        return (self.x_max - np.asarray(x)) / self.resolution - 0.5, (self.y_max - np.asarray(y)) / self.resolution - 0.5
+        return (self.x_max - np.asarray(x)) / self.resolution - 0.5, (
+            self.y_max - np.asarray(y)
+        ) / self.resolution - 0.5
 
 
 class BevProjector:
@@ -67,8 +69,14 @@ class BevProjector:
     base_link; ``image_size``: (width, height) of the images.
     """
 
-    def __init__(self, K: np.ndarray, T_base_optical: np.ndarray, image_size: tuple[int, int],
-                 config: BevConfig | None = None, ground_z: float = 0.0):
+    def __init__(
+        self,
+        K: np.ndarray,
+        T_base_optical: np.ndarray,
+        image_size: tuple[int, int],
+        config: BevConfig | None = None,
+        ground_z: float = 0.0,
+    ):
         self.config = config or BevConfig()
         self.K = np.asarray(K, dtype=float).reshape(3, 3)
         T = np.asarray(T_base_optical, dtype=float).reshape(4, 4)

@@ -34,8 +34,11 @@ class PoseTrack:
         """Pose at ``stamp`` by linear interpolation; None outside the track."""
         if len(self.t) < 2 or stamp < self.t[0] or stamp > self.t[-1]:
             return None
-        return (float(np.interp(stamp, self.t, self.x)), float(np.interp(stamp, self.t, self.y)),
-                float(np.interp(stamp, self.t, np.unwrap(self.yaw))))
+        return (
+            float(np.interp(stamp, self.t, self.x)),
+            float(np.interp(stamp, self.t, self.y)),
+            float(np.interp(stamp, self.t, np.unwrap(self.yaw))),
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,9 +51,15 @@ class BevSamples:
     poses: np.ndarray  #: (N, 3) x, y, yaw of the vehicle at each stamp
 
 
-def build_bev_samples(frames: Iterable[tuple[float, np.ndarray]], track: PoseTrack, projector: BevProjector,
-                      gt: GroundTruthMap, weak: GroundTruthMap, min_spacing: float = 0.0,
-                      min_labeled: float = 0.05) -> BevSamples:
+def build_bev_samples(
+    frames: Iterable[tuple[float, np.ndarray]],
+    track: PoseTrack,
+    projector: BevProjector,
+    gt: GroundTruthMap,
+    weak: GroundTruthMap,
+    min_spacing: float = 0.0,
+    min_labeled: float = 0.05,
+) -> BevSamples:
     """BEV samples of (stamp, rgb image) frames. A frame is kept when the vehicle moved at
     least ``min_spacing`` m since the last kept one and ``min_labeled`` of its cells are labeled."""
     cfg = projector.config

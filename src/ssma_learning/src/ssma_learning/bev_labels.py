@@ -54,8 +54,12 @@ class GroundTruthMap:
         if image is None or image.shape != (int(meta["height"]), int(meta["width"])):
             raise ValueError(f"{directory}: class image missing or not {meta['width']}x{meta['height']}")
         # The PNG's top row is the largest y (map_server layout): flip to row = iy.
-        return cls(np.ascontiguousarray(image[::-1]), float(meta["origin_x"]), float(meta["origin_y"]),
-                   float(meta["resolution"]))
+        return cls(
+            np.ascontiguousarray(image[::-1]),
+            float(meta["origin_x"]),
+            float(meta["origin_y"]),
+            float(meta["resolution"]),
+        )
 
     def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Class at map points (nearest cell); IGNORE outside the grid."""
@@ -75,8 +79,9 @@ def bev_cells_in_map(config: BevConfig, x: float, y: float, yaw: float) -> tuple
     return x + c * bx - s * by, y + s * bx + c * by
 
 
-def full_mask(gt: GroundTruthMap, config: BevConfig, pose: tuple[float, float, float],
-              valid: np.ndarray | None = None) -> np.ndarray:
+def full_mask(
+    gt: GroundTruthMap, config: BevConfig, pose: tuple[float, float, float], valid: np.ndarray | None = None
+) -> np.ndarray:
     """Class per BEV cell (rows, cols) uint8 for the vehicle at pose (x, y, yaw); obstacles,
     cells off the grid and cells outside ``valid`` (the camera's view) are IGNORE."""
     mx, my = bev_cells_in_map(config, *pose)
@@ -120,8 +125,8 @@ def weak_class_map(gt: GroundTruthMap, config: WeakLabelConfig | None = None) ->
     # A careless hand: the whole drawing is offset.
     sx, sy = (int(round(v / gt.resolution)) for v in rng.uniform(-config.max_shift, config.max_shift, 2))
     shifted = np.full_like(coarse, IGNORE)
-    src = coarse[max(0, -sy): ny - max(0, sy), max(0, -sx): nx - max(0, sx)]
-    shifted[max(0, sy): max(0, sy) + src.shape[0], max(0, sx): max(0, sx) + src.shape[1]] = src
+    src = coarse[max(0, -sy) : ny - max(0, sy), max(0, -sx) : nx - max(0, sx)]
+    shifted[max(0, sy) : max(0, sy) + src.shape[0], max(0, sx) : max(0, sx) + src.shape[1]] = src
     # Unlabeled bands along the drawing's borders: cells whose neighbourhood holds two classes.
     g = max(1, int(round(config.gap / gt.resolution)))
     kernel = np.ones((2 * g + 1, 2 * g + 1), np.uint8)

@@ -18,8 +18,16 @@ from ssma_learning.datasets import SimArrays, wheel_surface_speed, window_featur
 from ssma_learning.features import SimFeatureConfig
 from ssma_learning.labeling import Cause, GoNoGoEvent, GoNoGoLabeler, Mobility
 
-STATE_FIELDS = ("accelerator", "motor_torque", "direction", "brake", "speed", "motor_speed", "motor_current",
-                "steering_angle")
+STATE_FIELDS = (
+    "accelerator",
+    "motor_torque",
+    "direction",
+    "brake",
+    "speed",
+    "motor_speed",
+    "motor_current",
+    "steering_angle",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,8 +136,14 @@ class OnlineEstimator:
         if self.config.wheel_radius > 0:
             wheel = wheel_surface_speed(arrays.state["wheel_rpm"], self.config.wheel_radius)
         try:
-            result = self.labeler.label(arrays.t_imu, arrays.imu["linear_acceleration"][:, 2], arrays.t_state,
-                                        arrays.state["accelerator"], arrays.state["motor_torque"], wheel)
+            result = self.labeler.label(
+                arrays.t_imu,
+                arrays.imu["linear_acceleration"][:, 2],
+                arrays.t_state,
+                arrays.state["accelerator"],
+                arrays.state["motor_torque"],
+                wheel,
+            )
         except ValueError:
             return []
         w = result.windows

@@ -9,8 +9,10 @@ augmentation.
 - cross-entropy with label smoothing 0.1: MAE on probabilities has vanishing gradients
   on confidently wrong items and learns slowly; smoothing keeps logits calibrated;
 - "sqrt" class weighting: the classes are imbalanced (BorealTC: 2.6x between SNOW and
-  ASPHALT; the simulator's Go windows far outnumber No-Go), and inverse-sqrt weights
-  lift the rare classes' recall without giving up overall accuracy;
+  ASPHALT; the simulator's Go windows far outnumber No-Go, and its target is the mean
+  recall), and inverse-sqrt weights lift the rare classes' recall; on BorealTC kfold5
+  the cost in accuracy is within the spread of the folds (94.4 against 94.7 % unweighted
+  at 20 epochs);
 - AdamW (weight decay 1e-2), a one-cycle schedule (warm-up, cosine decay), gradient
   clipping at 1, batch 64;
 - augmentation: random crops of the training partitions (a new offset every epoch:

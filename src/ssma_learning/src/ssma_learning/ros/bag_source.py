@@ -32,8 +32,9 @@ class BagReadError(RuntimeError):
     """A bag that cannot be read; the message names its path."""
 
 
-def read_bag_arrays(path: str | pathlib.Path, imu_topic: str = "/imu/data",
-                    state_topic: str = "/vehicle/state") -> SimArrays:
+def read_bag_arrays(
+    path: str | pathlib.Path, imu_topic: str = "/imu/data", state_topic: str = "/vehicle/state"
+) -> SimArrays:
     """Arrays of the IMU and vehicle-state messages of one bag, by header stamp."""
     import rosbag  # ROS layer only
 
@@ -87,8 +88,13 @@ def bag_source(path: str | pathlib.Path) -> SimSource:
     seed = run_seed(path)
     # collect.bag of a scenario run is named after its run folder (unique per run).
     name = path.parent.name if path.stem == "collect" and path.parent.name else path.stem
-    return SimSource(name=name, load=lambda: read_bag_arrays(path), group=f"world{seed}" if seed is not None
-                     else name, seed=seed, path=str(path))
+    return SimSource(
+        name=name,
+        load=lambda: read_bag_arrays(path),
+        group=f"world{seed}" if seed is not None else name,
+        seed=seed,
+        path=str(path),
+    )
 
 
 def transform_matrix(transform) -> np.ndarray:
@@ -105,8 +111,9 @@ def transform_matrix(transform) -> np.ndarray:
     return m
 
 
-def read_camera_geometry(path: str | pathlib.Path, info_topic: str = "/camera/camera_info",
-                         base_frame: str = "base_link") -> tuple[np.ndarray, tuple[int, int], np.ndarray]:
+def read_camera_geometry(
+    path: str | pathlib.Path, info_topic: str = "/camera/camera_info", base_frame: str = "base_link"
+) -> tuple[np.ndarray, tuple[int, int], np.ndarray]:
     """K (3x3), (width, height) and the 4x4 pose of the camera's optical frame in
     ``base_frame``, from the bag's first CameraInfo and its /tf_static chain."""
     import rosbag

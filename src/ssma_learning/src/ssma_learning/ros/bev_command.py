@@ -33,8 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resolution", type=float, default=BevConfig.resolution, help="m per BEV pixel")
     parser.add_argument("--length", type=float, default=BevConfig.length, help="m covered ahead")
     parser.add_argument("--width", type=float, default=BevConfig.width, help="m covered across")
-    parser.add_argument("--ground-z", type=float, default=-0.17,
-                        help="flat ground's z in base_link (m; base_link is at axle height)")
+    parser.add_argument(
+        "--ground-z", type=float, default=-0.17, help="flat ground's z in base_link (m; base_link is at axle height)"
+    )
 
 
 def build_run(run: pathlib.Path, out: pathlib.Path, config: BevConfig, spacing: float, ground_z: float) -> int:
@@ -46,8 +47,11 @@ def build_run(run: pathlib.Path, out: pathlib.Path, config: BevConfig, spacing: 
     projector = BevProjector(K, T, size, config, ground_z=ground_z)
     frames = tqdm(iter_camera_frames(bag), desc=run.name, unit="frame", file=sys.stderr)
     samples = build_bev_samples(frames, read_pose_track(bag), projector, gt, weak, min_spacing=spacing)
-    save_bev_samples(samples, out / f"{run.name}.npz", {"run": str(run), "world_seed": seed,
-                                                        "bev": config.__dict__, "spacing_m": spacing})
+    save_bev_samples(
+        samples,
+        out / f"{run.name}.npz",
+        {"run": str(run), "world_seed": seed, "bev": config.__dict__, "spacing_m": spacing},
+    )
     cv2.imwrite(str(out / f"{run.name}.weak_map.png"), weak.classes[::-1])
     return len(samples.stamps)
 

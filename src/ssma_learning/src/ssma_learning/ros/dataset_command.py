@@ -21,13 +21,26 @@ from ssma_learning.ros.bag_source import bag_source
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("inputs", nargs="+", type=pathlib.Path, metavar="BAG_OR_RUN",
-                        help="bags, or scenario run folders holding collect.bag")
+    parser.add_argument(
+        "inputs",
+        nargs="+",
+        type=pathlib.Path,
+        metavar="BAG_OR_RUN",
+        help="bags, or scenario run folders holding collect.bag",
+    )
     parser.add_argument("--out", type=pathlib.Path, required=True, metavar="DIR", help="dataset folder")
-    parser.add_argument("--config", type=pathlib.Path, metavar="YAML",
-                        help="learning config (default: the repository's config/learning.yaml)")
-    parser.add_argument("--vehicle-config", type=pathlib.Path, metavar="YAML",
-                        help="vehicle parameters, for the wheel radius (default: config/vehicle.yaml)")
+    parser.add_argument(
+        "--config",
+        type=pathlib.Path,
+        metavar="YAML",
+        help="learning config (default: the repository's config/learning.yaml)",
+    )
+    parser.add_argument(
+        "--vehicle-config",
+        type=pathlib.Path,
+        metavar="YAML",
+        help="vehicle parameters, for the wheel radius (default: config/vehicle.yaml)",
+    )
 
 
 def _wheel_radius(path: pathlib.Path | None) -> float:
@@ -49,9 +62,14 @@ def run(args: argparse.Namespace) -> int:
         return 2
     bags = [p / "collect.bag" if p.is_dir() else p for p in args.inputs]
     try:
-        meta = build_sim_dataset((bag_source(b) for b in bags), args.out, labeler, features,
-                                 wheel_radius=_wheel_radius(args.vehicle_config),
-                                 log=lambda m: print(m, file=sys.stderr))
+        meta = build_sim_dataset(
+            (bag_source(b) for b in bags),
+            args.out,
+            labeler,
+            features,
+            wheel_radius=_wheel_radius(args.vehicle_config),
+            log=lambda m: print(m, file=sys.stderr),
+        )
     except ValueError as err:
         print(f"ssma dataset: error: {err}", file=sys.stderr)
         return 1
