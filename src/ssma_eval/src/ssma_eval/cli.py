@@ -29,23 +29,25 @@ COMMANDS = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
+    """The parser; only the ``selected`` subcommand's module is imported (some import torch,
+    which costs seconds and hundreds of MB), the others show their one-line help."""
     parser = argparse.ArgumentParser(prog="ssma", description="SSMA: self-supervised mobility assessment.")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for command in COMMANDS:
-        module = importlib.import_module(command.module)
-        sub = commands.add_parser(
-            command.name,
-            help=command.help,
-            description=(module.__doc__ or command.help).strip().splitlines()[0],
-        )
-        module.add_arguments(sub)
-        sub.set_defaults(run=module.run)
+        sub = commands.add_parser(command.name, help=command.help, description=command.help)
+        if command.name == selected:
+            module = importlib.import_module(command.module)
+            sub.description = (module.__doc__ or command.help).strip().splitlines()[0]
+            module.add_arguments(sub)
+            sub.set_defaults(run=module.run)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    selected = next((a for a in argv if not a.startswith("-")), None)
+    args = build_parser(selected).parse_args(argv)
     return args.run(args)
 
 
