@@ -36,8 +36,6 @@ def save_checkpoint(
     meta: dict | None = None,
 ) -> pathlib.Path:
     """Writes the checkpoint to ``path`` (atomically) and returns the path. ``window``: samples per window."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format": FORMAT,
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
@@ -49,10 +47,30 @@ def save_checkpoint(
         "window": int(window),
         "meta": meta or {},
     }
+    return write_payload(path, payload)
+
+
+def write_payload(path: str | os.PathLike, payload: dict) -> pathlib.Path:
+    """torch.save of ``payload`` to ``path`` atomically: a temporary file beside it, then os.replace."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     torch.save(payload, tmp)
     os.replace(tmp, path)
     return path
+
+
+def read_payload(path: str | os.PathLike, error: type[Exception] | None = None, what: str = "checkpoint") -> dict:
+    """The tensors-only payload in ``path``; ``error`` (CheckpointError by default) naming the
+    path for a missing, truncated or corrupt file."""
+    error = error or CheckpointError
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise error(f"no {what} at {path}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as err:
+        raise error(f"{path} is not a readable checkpoint (corrupt or truncated?): {err}") from err
 
 
 @dataclasses.dataclass
@@ -81,12 +99,7 @@ def load_checkpoint(path: str | os.PathLike) -> MobilityClassifier:
     """The classifier in ``path``. Raises CheckpointError for a missing, truncated or
     foreign file, naming the path and what is wrong."""
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"no checkpoint at {path}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as err:
-        raise CheckpointError(f"{path} is not a readable checkpoint (corrupt or truncated?): {err}") from err
+    payload = read_payload(path)
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not an {FORMAT} checkpoint")
     try:

@@ -13,9 +13,7 @@ import dataclasses
 import json
 import os
 import pathlib
-import pickle
 import sys
-import zipfile
 
 import cv2
 import numpy as np
@@ -25,6 +23,7 @@ from tqdm import tqdm
 
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
+from ssma_learning.checkpoint import read_payload, write_payload
 from ssma_learning.segmentation import CLASS_NAMES, MobileNetSegmenter, SegmentationConfig, images_to_tensor
 
 FORMAT = "ssma_learning.segmentation/1"
@@ -240,8 +239,6 @@ def save_segmenter(
     meta: dict | None = None,
 ) -> pathlib.Path:
     """Weights + SegmentationConfig + BevConfig + class names, written atomically."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format": FORMAT,
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
@@ -250,10 +247,7 @@ def save_segmenter(
         "class_names": list(class_names),
         "meta": meta or {},
     }
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
-    return path
+    return write_payload(path, payload)
 
 
 @dataclasses.dataclass
@@ -267,12 +261,7 @@ class LoadedSegmenter:
 def load_segmenter(path: str | os.PathLike) -> LoadedSegmenter:
     """The segmenter in ``path``; SegCheckpointError naming the path for a missing, corrupt or foreign file."""
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise SegCheckpointError(f"no segmentation checkpoint at {path}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as err:
-        raise SegCheckpointError(f"{path} is not a readable checkpoint (corrupt or truncated?): {err}") from err
+    payload = read_payload(path, SegCheckpointError, "segmentation checkpoint")
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise SegCheckpointError(f"{path} is not an {FORMAT} checkpoint")
     try:
