@@ -118,7 +118,9 @@ def build_sim_windows(
     rate: float,
     wheel_radius: float = 0.0,
 ) -> SimWindows:
-    """The labeled windows of one stream. ``rate`` (Hz) is the feature time base;
+    """The labeled windows of one stream. ``rate`` (Hz) is the feature time base; each
+    window's features start ``features.context`` s before it (windows without that much
+    history are left out);
     ``wheel_radius`` (m, > 0) passes the wheel speed to the labeler's wheel-spin rule."""
     state = arrays.state
     wheel = None
@@ -129,10 +131,10 @@ def build_sim_windows(
         arrays.t_imu, accel[:, 2], arrays.t_state, state["accelerator"], state["motor_torque"], wheel
     )
     windows = result.windows
-    keep = np.flatnonzero(windows.valid)
-    length = int(round(labeler.config.window * rate))
+    keep = np.flatnonzero(windows.valid & (windows.start - features.context >= arrays.t_imu[0] - 0.5 / rate))
+    length = int(round((labeler.config.window + features.context) * rate))
     return SimWindows(
-        features=window_features(arrays, features, windows.start[keep], length, rate),
+        features=window_features(arrays, features, windows.start[keep] - features.context, length, rate),
         mobility=windows.mobility[keep].astype(np.int64),
         cause=windows.cause[keep].astype(np.int64),
         start=windows.start[keep],

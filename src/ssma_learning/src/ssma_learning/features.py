@@ -76,8 +76,13 @@ class SimFeatureConfig:
     """Features of the simulator datasets; config/learning.yaml ``sim_features:`` overrides."""
 
     names: tuple[str, ...] = ("ax", "ay", "az", "wx", "wy", "wz", "pitch", "accelerator", "motor_torque")
+    #: s of history before each labeler window that the classifier also sees: eq. 1
+    #: compares a window with the one w before it, so a window alone cannot tell a drop
+    context: float = 0.0
 
     def __post_init__(self) -> None:
+        if not self.context >= 0.0:
+            raise ValueError(f"context must be >= 0 s, got {self.context}")
         unknown = [n for n in self.names if n not in SIM_FEATURES]
         if unknown:
             raise ValueError(f"unknown features {unknown}; known: {sorted(SIM_FEATURES)}")
