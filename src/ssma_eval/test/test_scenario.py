@@ -182,17 +182,17 @@ def test_scenario_options(monkeypatch):
         return 0
 
     monkeypatch.setattr(scenario, "run_scenario", fake_run_scenario)
-    assert cli.main(["scenario", "--quick", "--seed", "3", "--no-snapshots"]) == 0
+    assert cli.main(["collect", "--quick", "--seed", "3", "--no-snapshots"]) == 0
     assert seen["config"] == ScenarioConfig(seed=3, duration=60.0, snapshots=False)
-    assert cli.main(["scenario", "--duration", "120", "--out", "/tmp/x", "--timeout", "9"]) == 0
+    assert cli.main(["collect", "--duration", "120", "--out", "/tmp/x", "--timeout", "9"]) == 0
     assert seen["config"].duration == 120.0 and seen["config"].snapshots
     assert (str(seen["results"]), seen["timeout"]) == ("/tmp/x", 9.0)
     with pytest.raises(SystemExit):
-        cli.main(["scenario", "--quick", "--duration", "10"])
-    assert cli.main(["scenario", "--duration", "0"]) == 2
+        cli.main(["collect", "--quick", "--duration", "10"])
+    assert cli.main(["collect", "--duration", "0"]) == 2
 
 
-@pytest.mark.parametrize("command", [[], ["scenario"], ["summary"]])
+@pytest.mark.parametrize("command", [[], ["scenario"], ["collect"], ["summary"]])
 def test_every_command_has_help(command, capsys):
     with pytest.raises(SystemExit) as done:
         cli.main([*command, "--help"])

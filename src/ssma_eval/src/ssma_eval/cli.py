@@ -20,7 +20,8 @@ class Command:
 
 
 COMMANDS = (
-    Command("scenario", "ssma_eval.scenario", "run the headless scenario into results/"),
+    Command("scenario", "ssma_eval.pipeline", "the whole paper headless: collect, train, evaluate, report"),
+    Command("collect", "ssma_eval.scenario", "one headless collection run (sim, driver, rosbag) into results/"),
     Command("summary", "ssma_eval.bag_summary", "summarize the simulated run in a bag"),
     Command("dataset", "ssma_learning.ros.dataset_command", "labeled proprioceptive windows from sim bags"),
     Command("train-lstm", "ssma_learning.commands", "train the proprioceptive LSTM (sim or BorealTC logs)"),

@@ -1,6 +1,6 @@
-"""Run the headless SSMA scenario: simulator, driver, recording and rviz snapshots.
+"""Collect one headless run: simulator, driver, recording and rviz snapshots.
 
-``ssma scenario`` makes ``results/<YYYYmmdd-HHMMSS>-seed<N>/``, points ``results/latest``
+``ssma collect`` makes ``results/<YYYYmmdd-HHMMSS>-seed<N>/``, points ``results/latest``
 at it, runs ``launch/scenario.launch`` on a ROS master of its own on a free loopback
 port, shows the progress of sim time, and writes ``summary.json`` when the simulator
 ends the run (its ``stop_after``).
@@ -210,7 +210,7 @@ class Progress:
             self._bar.set_postfix_str(f"{sim_time / wall:.2f}x real time" if wall > 0 else "")
         elif done >= self._next_line * self._duration:
             print(
-                f"ssma scenario: {done:.0f}/{self._duration:.0f} s of sim time",
+                f"ssma collect: {done:.0f}/{self._duration:.0f} s of sim time",
                 file=sys.stderr,
             )
             while self._next_line * self._duration <= done:
@@ -256,15 +256,18 @@ def summarize_run(root: pathlib.Path, run_dir: pathlib.Path) -> tuple[dict | Non
     return summary["sim"], None
 
 
-def run_scenario(
+def collect_run(
     config: ScenarioConfig,
-    results: pathlib.Path | None = None,
+    run_dir: pathlib.Path,
     timeout: float | None = None,
-) -> int:
+    show_progress: bool = True,
+    quiet: bool = False,
+) -> tuple[int, dict]:
+    """One collection run into ``run_dir`` (which exists): roslaunch on a master of its
+    own, then ``summary.json``. Returns the exit status (0 ok, 1 failed, 130 interrupted)
+    and the summary. ``show_progress`` follows /clock from this process (one rospy node
+    per process: off when runs go in parallel)."""
     root = repo_root()
-    results = (results or root / "results").resolve()
-    run_dir = make_run_dir(results, config.seed, datetime.datetime.now())
-    point_latest(results, run_dir)
     port = free_port()
     env = ros_environment(port, run_dir)
     launch_file = root / "launch" / "scenario.launch"
@@ -275,11 +278,12 @@ def run_scenario(
         timeout if timeout is not None else config.wall_timeout(),
         config.shutdown_grace,
     )
-    print(f"ssma scenario: seed {config.seed}, {config.duration:g} s of sim time -> {run_dir}")
-    print(f"ssma scenario: roslaunch on port {port}, log {run_dir / 'roslaunch.log'}")
+    say = (lambda *a, **k: None) if quiet else print
+    say(f"ssma collect: seed {config.seed}, {config.duration:g} s of sim time -> {run_dir}")
+    say(f"ssma collect: roslaunch on port {port}, log {run_dir / 'roslaunch.log'}")
     started = datetime.datetime.now().isoformat(timespec="seconds")
-    clock = ClockWatcher(env)
-    progress = Progress(config.duration)
+    clock = ClockWatcher(env) if show_progress else None
+    progress = Progress(config.duration) if show_progress else None
 
     def tick() -> None:
         nonlocal clock
@@ -289,30 +293,37 @@ def run_scenario(
             if clock.try_start():
                 progress.update(clock.sim_time)
         except Exception as error:  # the progress display must never end the run
-            print(f"ssma scenario: no progress display: {error}", file=sys.stderr)
+            print(f"ssma collect: no progress display: {error}", file=sys.stderr)
             clock = None
 
     interrupted = False
-    previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
+    previous_sigterm = None
+    if threading.current_thread() is threading.main_thread():
+        previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
     runner.start()
     try:
         result = runner.wait(tick)
     except KeyboardInterrupt:
         interrupted = True
-        print("\nssma scenario: interrupted; stopping the run", file=sys.stderr)
+        print("\nssma collect: interrupted; stopping the run", file=sys.stderr)
         # A second Ctrl-C must not leave roslaunch running without us.
-        previous_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        previous_sigint = None
+        if threading.current_thread() is threading.main_thread():
+            previous_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
             runner.stop()
         finally:
-            signal.signal(signal.SIGINT, previous_sigint)
+            if previous_sigint is not None:
+                signal.signal(signal.SIGINT, previous_sigint)
         result = runner.result()
     except BaseException:
         runner.stop()
         raise
     finally:
-        signal.signal(signal.SIGTERM, previous_sigterm)
-        progress.close()
+        if previous_sigterm is not None:
+            signal.signal(signal.SIGTERM, previous_sigterm)
+        if progress is not None:
+            progress.close()
         if clock is not None:
             clock.stop()
 
@@ -340,17 +351,31 @@ def run_scenario(
         },
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-
-    print(json.dumps(sim, indent=2) if sim is not None else f"ssma scenario: {error}")
+    if not quiet:
+        print(json.dumps(sim, indent=2) if sim is not None else f"ssma collect: {error}")
     if result.timed_out:
-        print(f"ssma scenario: the run took longer than {runner.timeout:.0f} s and was stopped")
+        print(f"ssma collect: {run_dir.name}: the run took longer than {runner.timeout:.0f} s and was stopped")
     if sim_stats is None:
-        print("ssma scenario: the simulator wrote no stats (did it crash? see roslaunch.log)")
-    print(f"ssma scenario: results in {run_dir} ({results / 'latest'})")
+        print(f"ssma collect: {run_dir.name}: the simulator wrote no stats (did it crash? see roslaunch.log)")
     if interrupted:
-        return 130
+        return 130, summary
     ok = sim is not None and not result.timed_out and result.returncode == 0
-    return 0 if ok else 1
+    return (0 if ok else 1), summary
+
+
+def run_scenario(
+    config: ScenarioConfig,
+    results: pathlib.Path | None = None,
+    timeout: float | None = None,
+) -> int:
+    """``ssma collect``: one run in a new ``results/<time>-seed<N>/``, ``latest`` pointed at it."""
+    root = repo_root()
+    results = (results or root / "results").resolve()
+    run_dir = make_run_dir(results, config.seed, datetime.datetime.now())
+    point_latest(results, run_dir)
+    code, _ = collect_run(config, run_dir, timeout)
+    print(f"ssma collect: results in {run_dir} ({results / 'latest'})")
+    return code
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -386,7 +411,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if not args.quick and args.duration <= 0:
-        print("ssma scenario: --duration must be > 0", file=sys.stderr)
+        print("ssma collect: --duration must be > 0", file=sys.stderr)
         return 2
     config = ScenarioConfig(
         seed=args.seed,
@@ -396,5 +421,5 @@ def run(args: argparse.Namespace) -> int:
     try:
         return run_scenario(config, args.out, args.timeout)
     except RuntimeError as error:
-        print(f"ssma scenario: {error}", file=sys.stderr)
+        print(f"ssma collect: {error}", file=sys.stderr)
         return 2

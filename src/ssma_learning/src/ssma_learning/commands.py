@@ -2,10 +2,12 @@
 
     ssma train-lstm --csv-dataset DIR --protocol kfold5|by-run --preset default|paper --out DIR
     ssma train-lstm --dataset NPZ_DIR [--protocol by-run] --preset default|paper --out DIR
+    ssma train-lstm --dataset NPZ_DIR --test-dataset NPZ_DIR --out DIR
 
 --csv-dataset reads logs in the BorealTC layout (class folders of imu_XX.csv +
 pro_XX.csv; the folder is the label); --dataset reads a simulator dataset built by
-ssma_learning.datasets (held-out worlds). Under --out: metrics.json (accuracy and
+ssma_learning.datasets (held-out worlds by-run, or every world of --dataset trained on and
+the worlds of --test-dataset tested: the scenario's split). Under --out: metrics.json (accuracy and
 per-class recall in percent), loss.png, confusion.png and confusion.md over all folds,
 and per fold the same plus checkpoint.pt.
 """
@@ -17,6 +19,8 @@ import dataclasses
 import json
 import pathlib
 import sys
+
+import numpy as np
 
 from ssma_learning.config import ConfigError, default_config_path, from_mapping, load_yaml
 from ssma_learning.csv_logs import CsvConfig, read_csv_dataset
@@ -45,6 +49,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     source.add_argument(
         "--dataset", type=pathlib.Path, metavar="NPZ_DIR", help="a simulator dataset (dataset.json + *.npz)"
+    )
+    parser.add_argument(
+        "--test-dataset",
+        type=pathlib.Path,
+        metavar="NPZ_DIR",
+        help="with --dataset: train on all of --dataset, test on this one (other worlds); one fold",
     )
     parser.add_argument(
         "--protocol",
@@ -93,6 +103,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> dict:
+    if args.test_dataset is not None and args.dataset is None:
+        raise ValueError("--test-dataset goes with --dataset (a simulator dataset)")
     if args.epochs is not None and args.epochs < 1:
         raise ValueError("--epochs must be >= 1")
     config_path = args.config or default_config_path()
@@ -130,8 +142,31 @@ def _train(args: argparse.Namespace) -> dict:
             raise ValueError("a simulator dataset has no partitions: use --protocol by-run (held-out worlds)")
         data = load_sim_dataset(args.dataset)
         window = data.features.shape[1]
-        splits = group_splits(data.groups, protocol_cfg.folds, args.seed)
-        make_sets = window_sets(data.features, data.labels, chosen)
+        if args.test_dataset is not None:
+            test = load_sim_dataset(args.test_dataset)
+            if (test.feature_names, test.class_names, test.features.shape[1]) != (
+                data.feature_names,
+                data.class_names,
+                window,
+            ):
+                raise ValueError(
+                    f"--test-dataset {args.test_dataset} has other features, classes or window length "
+                    f"than --dataset {args.dataset}"
+                )
+            shared = sorted({str(g) for g in data.groups} & {str(g) for g in test.groups})
+            if shared:
+                raise ValueError(f"--dataset and --test-dataset share worlds {shared}: nothing would be held out")
+            n_train = data.labels.size
+            features = np.concatenate([data.features, test.features])
+            labels = np.concatenate([data.labels, test.labels])
+            splits = [(np.arange(n_train), np.arange(n_train, labels.size))]
+            make_sets = window_sets(features, labels, chosen)
+            protocol = "held-out worlds"
+            extra["test_dataset"] = str(args.test_dataset)
+            extra["test_groups"] = sorted({str(g) for g in test.groups})
+        else:
+            splits = group_splits(data.groups, protocol_cfg.folds, args.seed)
+            make_sets = window_sets(data.features, data.labels, chosen)
         extra |= {
             "dataset": str(args.dataset),
             "protocol": protocol,

@@ -1,0 +1,582 @@
+"""The whole paper, headless, in one command: ``ssma scenario`` (``make scenario``).
+
+Worlds (each a procedurally generated world of its own seed, one collection run each):
+
+- ``train-<seed>``: the supervised models learn from these: the LSTM from the Go/No-Go
+  labeler's labels, the supervised CNN from the ground-truth (full) masks;
+- ``ssl-<seed>``: the self-supervised drive: the online head learns from the LSTM's
+  labels projected onto the BEV frames, nothing else (rviz snapshots are taken here);
+- ``eval-<seed>``: never trained on by any model: every validation figure (Table 1's
+  held-out windows together with the ssl world's, Table 2, Table 3) is scored here.
+
+Stages, each a ``ssma`` subcommand with its log in ``logs/<stage>.log``; a stage whose
+inputs are missing is skipped with the reason, and the report says what is missing:
+
+1. ``collect``   the worlds' runs, ``jobs`` at a time (worlds/<name>/)
+2. ``lstm``      ``ssma dataset`` (train worlds; held-out worlds) and ``ssma train-lstm
+                 --test-dataset``: Table 1 (confusion.md), Fig. 13 (loss.png)
+3. ``bev``       ``ssma bev-dataset`` of every world: BEV images, full and weak masks
+4. ``cnn``       ``ssma train-cnn --labels full`` on the train worlds, validated on the
+                 eval worlds' full and weak masks: Table 2's supervised-CNN columns, Fig. 19
+5. ``ssl``       ``ssma train-ssl`` on the ssl world over the CNN's frozen feature
+                 extractor: Table 2's combined columns, the learning-speed plot
+6. ``lstm-score`` ``ssma score-lstm`` on the eval worlds: Table 2's supervised-LSTM columns
+7. ``map``       ``ssma map-eval`` on the first eval world: Table 3, maps against the ground truth
+8. ``report``    report.md and summary.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import dataclasses
+import datetime
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import time
+
+from ssma_eval.paths import repo_root
+from ssma_eval.scenario import ScenarioConfig, collect_run, git_state, make_run_dir, point_latest
+
+CLASSES = ("low", "medium", "high")
+
+
+@dataclasses.dataclass(frozen=True)
+class PipelineConfig:
+    """The default scenario; ``--quick`` is QUICK. Seeds are world (and driver) seeds."""
+
+    train_seeds: tuple[int, ...] = (11, 12, 13, 14)
+    ssl_seed: int = 21
+    eval_seeds: tuple[int, ...] = (31, 32)
+    duration: float = 300.0  #: s of sim time per world
+    jobs: int = 2  #: collection runs at a time
+    snapshots: bool = True  #: rviz snapshots of the ssl world's drive
+    threads: int = 2  #: torch threads of the training stages
+    lstm_epochs: int = 30
+    cnn_epochs: int = 8
+    train_spacing: float = 0.5  #: m driven between training BEV frames
+    eval_spacing: float = 0.25  #: m driven between validation BEV frames
+    seed: int = 0  #: seed of the learning stages
+
+    def worlds(self) -> list[tuple[str, int]]:
+        return (
+            [(f"train-{s}", s) for s in self.train_seeds]
+            + [(f"ssl-{self.ssl_seed}", self.ssl_seed)]
+            + [(f"eval-{s}", s) for s in self.eval_seeds]
+        )
+
+
+QUICK = PipelineConfig(
+    train_seeds=(11,), eval_seeds=(31,), duration=60.0, lstm_epochs=2, cnn_epochs=1, train_spacing=1.0, eval_spacing=1.0
+)
+
+
+class Stages:
+    """Runs the stages of one scenario and keeps their status for the summary."""
+
+    def __init__(self, config: PipelineConfig, run_dir: pathlib.Path):
+        self.config = config
+        self.run_dir = run_dir
+        self.logs = run_dir / "logs"
+        self.logs.mkdir(parents=True, exist_ok=True)
+        self.status: dict[str, dict] = {}
+        self.root = repo_root()
+
+    def world_dir(self, name: str) -> pathlib.Path:
+        return self.run_dir / "worlds" / name
+
+    def worlds(self, kind: str) -> list[pathlib.Path]:
+        """Collected run folders of one kind (train, ssl, eval) whose bag exists."""
+        return [
+            self.world_dir(n)
+            for n, _ in self.config.worlds()
+            if n.startswith(kind + "-") and (self.world_dir(n) / "collect.bag").is_file()
+        ]
+
+    def _record(self, name: str, status: str, started: float, **extra) -> bool:
+        self.status[name] = {"status": status, "wall_s": round(time.monotonic() - started, 1), **extra}
+        detail = extra.get("reason") or extra.get("log") or ""
+        print(f"ssma scenario: [{name}] {status} in {self.status[name]['wall_s']:.0f} s {detail}".rstrip(), flush=True)
+        return status == "ok"
+
+    def skip(self, name: str, reason: str) -> bool:
+        self.status[name] = {"status": "skipped", "wall_s": 0.0, "reason": reason}
+        print(f"ssma scenario: [{name}] skipped: {reason}", flush=True)
+        return False
+
+    def command(self, name: str, *steps: list[str]) -> bool:
+        """Runs ``ssma`` subcommands one after the other, output into logs/<name>.log."""
+        started = time.monotonic()
+        log = self.logs / f"{name}.log"
+        print(f"ssma scenario: [{name}] running (log {log.relative_to(self.run_dir)})", flush=True)
+        with open(log, "w") as out:
+            for argv in steps:
+                full = [sys.executable, "-m", "ssma_eval.cli", *argv]
+                out.write("$ ssma " + " ".join(argv) + "\n")
+                out.flush()
+                code = subprocess.call(full, stdout=out, stderr=subprocess.STDOUT, cwd=self.root)
+                if code != 0:
+                    tail = log.read_text(errors="replace").strip().splitlines()[-3:]
+                    return self._record(name, "failed", started, log=str(log), exit=code, tail=tail)
+        return self._record(name, "ok", started)
+
+    # -- 1. collection ---------------------------------------------------------------
+    def collect(self) -> dict:
+        cfg = self.config
+        started = time.monotonic()
+        worlds = cfg.worlds()
+        print(f"ssma scenario: [collect] {len(worlds)} worlds x {cfg.duration:g} s, {cfg.jobs} at a time", flush=True)
+
+        def one(name: str, seed: int) -> tuple[str, int, dict]:
+            run_dir = self.world_dir(name)
+            run_dir.mkdir(parents=True, exist_ok=True)
+            snapshots = cfg.snapshots and name.startswith("ssl-")
+            scen = ScenarioConfig(seed=seed, duration=cfg.duration, snapshots=snapshots)
+            code, summary = collect_run(scen, run_dir, show_progress=False, quiet=True)
+            sim = summary.get("sim") or {}
+            print(
+                f"ssma scenario: [collect] {name}: exit {code}, {sim.get('distance_m', 0):.0f} m driven, "
+                f"{summary['run']['wall_time_s']:.0f} s wall",
+                flush=True,
+            )
+            return name, code, summary
+
+        results = {}
+        # The ssl world (with rviz snapshots, throttled) first: it is the longest.
+        order = sorted(worlds, key=lambda w: not w[0].startswith("ssl-"))
+        with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, cfg.jobs)) as pool:
+            for name, code, summary in pool.map(lambda w: one(*w), order):
+                results[name] = {"exit": code, "sim": summary.get("sim"), "seed": summary.get("seed")}
+        failed = [n for n, r in results.items() if r["exit"] != 0]
+        status = "ok" if not failed else "failed"
+        self._record("collect", status, started, **({"failed_worlds": failed} if failed else {}))
+        return results
+
+    # -- 2. LSTM ---------------------------------------------------------------------
+    def lstm(self) -> bool:
+        train, held = self.worlds("train"), self.worlds("ssl") + self.worlds("eval")
+        if not train or not held:
+            return self.skip("lstm", "needs collected train and held-out worlds")
+        d = self.run_dir / "lstm"
+        cfg = self.config
+        return self.command(
+            "lstm",
+            ["dataset", *map(str, train), "--out", str(d / "dataset_train")],
+            ["dataset", *map(str, held), "--out", str(d / "dataset_heldout")],
+            [
+                "train-lstm",
+                "--dataset",
+                str(d / "dataset_train"),
+                "--test-dataset",
+                str(d / "dataset_heldout"),
+                "--epochs",
+                str(cfg.lstm_epochs),
+                "--seed",
+                str(cfg.seed),
+                "--threads",
+                str(cfg.threads),
+                "--out",
+                str(d / "model"),
+            ],
+        )
+
+    def lstm_checkpoint(self) -> pathlib.Path:
+        return self.run_dir / "lstm" / "model" / "fold_0" / "checkpoint.pt"
+
+    # -- 3. BEV datasets -------------------------------------------------------------
+    def bev(self) -> bool:
+        train, ssl, evals = self.worlds("train"), self.worlds("ssl"), self.worlds("eval")
+        if not train or not evals:
+            return self.skip("bev", "needs collected train and eval worlds")
+        out = str(self.run_dir / "bev")
+        steps = [["bev-dataset", *map(str, train + ssl), "--out", out, "--spacing", str(self.config.train_spacing)]]
+        steps.append(["bev-dataset", *map(str, evals), "--out", out, "--spacing", str(self.config.eval_spacing)])
+        return self.command("bev", *steps)
+
+    def bev_files(self, kind: str) -> list[pathlib.Path]:
+        return [p for w in self.worlds(kind) if (p := self.run_dir / "bev" / f"{w.name}.npz").is_file()]
+
+    # -- 4. supervised CNN -----------------------------------------------------------
+    def cnn(self) -> bool:
+        train, val = self.bev_files("train"), self.bev_files("eval")
+        if not train or not val:
+            return self.skip("cnn", "needs BEV datasets of train and eval worlds")
+        cfg = self.config
+        return self.command(
+            "cnn",
+            [
+                "train-cnn",
+                "--train",
+                *map(str, train),
+                "--val",
+                *map(str, val),
+                "--labels",
+                "full",
+                "--epochs",
+                str(cfg.cnn_epochs),
+                "--seed",
+                str(cfg.seed),
+                "--threads",
+                str(cfg.threads),
+                "--out",
+                str(self.run_dir / "cnn"),
+            ],
+        )
+
+    # -- 5. self-supervised ----------------------------------------------------------
+    def ssl(self) -> bool:
+        ssl, val = self.worlds("ssl"), self.bev_files("eval")
+        extractor, lstm = self.run_dir / "cnn" / "checkpoint.pt", self.lstm_checkpoint()
+        missing = [str(p.relative_to(self.run_dir)) for p in (extractor, lstm) if not p.is_file()]
+        if not ssl or not val or missing:
+            return self.skip("ssl", f"needs the ssl world, eval BEVs, {', '.join(missing) or 'checkpoints'}")
+        return self.command(
+            "ssl",
+            [
+                "train-ssl",
+                str(ssl[0]),
+                "--lstm",
+                str(lstm),
+                "--extractor",
+                str(extractor),
+                "--val",
+                *map(str, val),
+                "--seed",
+                str(self.config.seed),
+                "--threads",
+                str(self.config.threads),
+                "--out",
+                str(self.run_dir / "ssl"),
+            ],
+        )
+
+    # -- 6. LSTM on the eval drives --------------------------------------------------
+    def lstm_score(self) -> bool:
+        evals, lstm = self.worlds("eval"), self.lstm_checkpoint()
+        if not evals or not lstm.is_file():
+            return self.skip("lstm-score", "needs eval worlds and the LSTM checkpoint")
+        return self.command(
+            "lstm-score",
+            ["score-lstm", *map(str, evals), "--lstm", str(lstm), "--out", str(self.run_dir / "lstm_score")],
+        )
+
+    # -- 7. Table 3 ------------------------------------------------------------------
+    def map(self) -> bool:
+        evals = self.worlds("eval")
+        ckpts = {
+            "lstm": self.lstm_checkpoint(),
+            "cnn": self.run_dir / "cnn" / "checkpoint.pt",
+            "combined-cnn": self.run_dir / "ssl" / "checkpoint.pt",
+        }
+        missing = [k for k, p in ckpts.items() if not p.is_file()]
+        if not evals or missing:
+            return self.skip("map", f"needs an eval world and the checkpoints ({', '.join(missing) or 'ok'})")
+        args = [f"--{k}" for k in ckpts]
+        argv = ["map-eval", str(evals[0])]
+        for flag, path in zip(args, ckpts.values(), strict=True):
+            argv += [flag, str(path)]
+        argv += ["--threads", str(self.config.threads), "--out", str(self.run_dir / "map")]
+        return self.command("map", argv)
+
+
+# -- results -------------------------------------------------------------------------
+def _read_json(path: pathlib.Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def recall_row(block: dict | None) -> dict | None:
+    """{low, medium, high, mean} in percent from any of our metrics layouts: the
+    segmentation's ({"classes": {c: {"recall"}}, "mean_recall"}), the LSTM's
+    ({"recall": {c: ..}, "mean_recall"}) or already flat ({c: .., "mean"})."""
+    if not isinstance(block, dict):
+        return None
+    if "classes" in block:
+        row = {c: block["classes"].get(c, {}).get("recall") for c in CLASSES}
+        row["mean"] = block.get("mean_recall")
+    elif "recall" in block and isinstance(block["recall"], dict):
+        row = {c: block["recall"].get(c) for c in CLASSES}
+        row["mean"] = block.get("mean_recall", block["recall"].get("mean"))
+    elif all(c in block for c in CLASSES):
+        row = {c: block[c] for c in CLASSES}
+        row["mean"] = block.get("mean")
+    else:
+        return None
+    if row["mean"] is None:
+        values = [v for c, v in row.items() if c != "mean" and v is not None]
+        row["mean"] = sum(values) / len(values) if values else None
+    return {k: None if v is None else round(float(v), 2) for k, v in row.items()}
+
+
+def collect_results(run_dir: pathlib.Path) -> dict:
+    """The figures of every stage that produced them, in summary.json's layout."""
+    out: dict = {}
+    lstm = _read_json(run_dir / "lstm" / "model" / "metrics.json")
+    if lstm:
+        out["lstm"] = {"accuracy": round(float(lstm["accuracy"]), 2), "recall": recall_row(lstm)}
+    cnn = _read_json(run_dir / "cnn" / "metrics.json") or {}
+    ssl = _read_json(run_dir / "ssl" / "metrics.json") or {}
+    score = _read_json(run_dir / "lstm_score" / "metrics.json") or {}
+    table2 = {}
+    for masks in ("weak", "full"):
+        table2[masks] = {
+            "cnn": recall_row(cnn.get(masks)),
+            "lstm": recall_row(score.get(masks)),
+            "combined": recall_row(ssl.get(masks)),
+        }
+    if any(v for row in table2.values() for v in row.values()):
+        out["table2"] = table2
+    if ssl:
+        out["ssl"] = {"minutes_to_90pct": ssl.get("minutes_to_90pct")}
+    table3 = _read_json(run_dir / "map" / "table3.json")
+    if table3:
+        out["table3"] = {k: table3.get(k) for k in ("cnn", "lstm", "combined")}
+    return out
+
+
+PAPER_TABLE2 = {
+    "weak": {
+        "cnn": (78.17, 89.72, 80.12, 82.67),
+        "lstm": (83.43, 81.45, 92.33, 85.74),
+        "combined": (95.84, 96.56, 94.42, 94.61),
+    },
+    "full": {
+        "cnn": (91.44, 89.23, 85.12, 88.60),
+        "lstm": (91.43, 87.45, 81.33, 86.74),
+        "combined": (87.45, 89.30, 90.11, 88.95),
+    },
+}
+
+
+def _cell(v) -> str:
+    return "—" if v is None else f"{v:.2f}"
+
+
+def table2_markdown(table2: dict) -> str:
+    head = (
+        "| Mobility | weak: Supervised CNN | weak: Supervised LSTM | weak: Combined SSL "
+        "| full: Supervised CNN | full: Supervised LSTM | full: Combined SSL |\n"
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |\n"
+    )
+    lines = []
+    for i, key in enumerate((*CLASSES, "mean")):
+        cells = []
+        for masks in ("weak", "full"):
+            for model in ("cnn", "lstm", "combined"):
+                ours = (table2.get(masks, {}).get(model) or {}).get(key)
+                cells.append(f"{_cell(ours)} ({PAPER_TABLE2[masks][model][i]:.2f})")
+        name = "**MEAN**" if key == "mean" else key.capitalize()
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return head + "\n".join(lines) + "\n"
+
+
+def _rel(run_dir: pathlib.Path, path: pathlib.Path) -> str:
+    return os.path.relpath(path, run_dir)
+
+
+def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
+    """report.md: the paper's tables and figures regenerated from this run's files."""
+    r = []
+    cfg = summary["config"]
+    r.append("# SSMA scenario report\n")
+    r.append(
+        f"Run `{run_dir.name}`, commit `{summary.get('git_commit') or 'unknown'}`"
+        f"{' (modified)' if summary.get('git_dirty') else ''}, {summary['wall_time_s']:.0f} s wall. "
+        f"Worlds of {cfg['duration']:g} s of sim time each: train {list(cfg['train_seeds'])}, "
+        f"self-supervised drive {cfg['ssl_seed']}, evaluation {list(cfg['eval_seeds'])} "
+        "(no model trains on an evaluation world). Paper values in parentheses.\n"
+    )
+    r.append("## Stages\n")
+    r.append("| stage | status | wall s | note |\n| --- | --- | ---: | --- |")
+    for name, st in summary["stages"].items():
+        note = st.get("reason") or (f"see {st['log']}" if st.get("log") else "")
+        r.append(f"| {name} | {st['status']} | {st['wall_s']:.0f} | {note} |")
+    r.append("")
+    worlds = summary.get("worlds") or {}
+    if worlds:
+        r.append("## Drives\n")
+        r.append("| world | seed | distance m | traction No-Go | torque No-Go | real-time factor |")
+        r.append("| --- | ---: | ---: | ---: | ---: | ---: |")
+        for name, w in worlds.items():
+            sim = w.get("sim") or {}
+            nogo = sim.get("nogo_events") or {}
+            r.append(
+                f"| {name} | {w.get('seed')} | {sim.get('distance_m', float('nan')):.0f} | {nogo.get('traction', '—')} "
+                f"| {nogo.get('torque', '—')} | {sim.get('real_time_factor', float('nan')):.1f} |"
+            )
+        r.append("")
+    r.append("## Table 1: proprioceptive LSTM on held-out worlds\n")
+    table1 = run_dir / "lstm" / "model" / "confusion.md"
+    if table1.is_file():
+        r.append(
+            "Windows of the self-supervised and evaluation worlds, labeled by the Go/No-Go labeler "
+            "(eq. 1-5), classified by the LSTM trained on the train worlds; rows the labeler's class, "
+            "values percent of the row. Paper: mean recall 86.74 %.\n"
+        )
+        r.append(table1.read_text().strip() + "\n")
+        r.append(f"![Fig. 13: LSTM loss]({_rel(run_dir, run_dir / 'lstm' / 'model' / 'loss.png')})\n")
+    else:
+        r.append("Not produced (see the lstm stage).\n")
+    r.append("## Table 2: per-class recall (%) on the evaluation worlds\n")
+    if "table2" in summary:
+        r.append(table2_markdown(summary["table2"]))
+        r.append(
+            "What is scored against what:\n\n"
+            "- *Supervised CNN*: the segmentation CNN trained on the train worlds' ground-truth "
+            "masks, on the evaluation worlds' BEV images, against their full masks (every visible "
+            "cell's ground-truth class) and their weak masks (coarse hand-drawn-like annotation, "
+            "unlabeled gaps not scored); pixels counted.\n"
+            "- *Supervised LSTM*: the LSTM's online estimates along the evaluation drives, each "
+            "against the ground-truth class (full) or the weak annotation (weak) under the vehicle's "
+            "footprint at the estimate's time (see `ssma score-lstm --help`).\n"
+            "- *Combined self-supervised*: the head trained online during the self-supervised drive "
+            "from LSTM labels projected with their delay (frozen extractor of the supervised CNN), on "
+            "the same evaluation BEVs and masks as the supervised CNN.\n"
+        )
+    else:
+        r.append("Not produced (see the cnn, ssl and lstm-score stages).\n")
+    curve = run_dir / "ssl" / "learning_speed.png"
+    if curve.is_file():
+        minutes = (summary.get("ssl") or {}).get("minutes_to_90pct")
+        r.append("## Learning speed of the online head\n")
+        r.append(
+            f"Minutes of driving to reach 90 % of the final recall: {minutes} (target <= 5).\n\n"
+            f"![learning speed]({_rel(run_dir, curve)})\n"
+        )
+    overlays = sorted((run_dir / "ssl").glob("overlay_*.png")) or sorted((run_dir / "cnn").glob("overlay_*.png"))
+    if overlays:
+        r.append("## Fig. 19: BEV images with the estimated mobility (red low, yellow medium, green high)\n")
+        r.append(" ".join(f"![overlay]({_rel(run_dir, p)})" for p in overlays[:6]) + "\n")
+    r.append("## Table 3: maps against the ground truth\n")
+    table3 = run_dir / "map" / "table3.md"
+    if table3.is_file():
+        r.append(table3.read_text().strip() + "\n")
+        image = run_dir / "map" / "map_vs_gt.png"
+        if image.is_file():
+            r.append(f"![maps against the ground truth]({_rel(run_dir, image)})\n")
+    else:
+        r.append("Not produced (see the map stage).\n")
+    snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"))
+    if snaps:
+        r.append("## rviz snapshots of the self-supervised drive\n")
+        r.append(" ".join(f"![rviz]({_rel(run_dir, p)})" for p in snaps) + "\n")
+    path = run_dir / "report.md"
+    tmp = path.with_name(".report.md.tmp")
+    tmp.write_text("\n".join(r) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def run_pipeline(config: PipelineConfig, results: pathlib.Path | None = None) -> int:
+    root = repo_root()
+    results = (results or root / "results").resolve()
+    run_dir = make_run_dir(results, config.ssl_seed, datetime.datetime.now())
+    point_latest(results, run_dir)
+    print(f"ssma scenario: -> {run_dir} ({results / 'latest'})", flush=True)
+    started = time.monotonic()
+    stages = Stages(config, run_dir)
+    worlds = {}
+    try:
+        worlds = stages.collect()
+        stages.lstm()
+        stages.bev()
+        stages.cnn()
+        stages.ssl()
+        stages.lstm_score()
+        stages.map()
+    except KeyboardInterrupt:
+        print("\nssma scenario: interrupted", file=sys.stderr)
+        stages.status["interrupted"] = {"status": "failed", "wall_s": 0.0, "reason": "interrupted"}
+    ssl_world = worlds.get(f"ssl-{config.ssl_seed}") or {}
+    summary = {
+        "sim": ssl_world.get("sim"),
+        "seed": config.ssl_seed,
+        "duration_s": config.duration,
+        **git_state(root),
+        "config": dataclasses.asdict(config),
+        "worlds": worlds,
+        **collect_results(run_dir),
+        "stages": stages.status,
+        "wall_time_s": round(time.monotonic() - started, 1),
+    }
+    snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"))
+    summary["snapshots"] = [_rel(run_dir, p) for p in snaps]
+    tmp = run_dir / ".summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    os.replace(tmp, run_dir / "summary.json")
+    report = write_report(run_dir, summary)
+    failed = [n for n, s in stages.status.items() if s["status"] != "ok"]
+    print(f"ssma scenario: report {report}")
+    print(f"ssma scenario: {len(stages.status) - len(failed)} stages ok, {len(failed)} not ({', '.join(failed)})")
+    print(f"ssma scenario: {summary['wall_time_s']:.0f} s wall; results in {run_dir}")
+    if "interrupted" in stages.status:
+        return 130
+    return 0 if not failed else 1
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    try:
+        seeds = tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from err
+    if not seeds:
+        raise argparse.ArgumentTypeError("at least one seed")
+    return seeds
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    d = PipelineConfig()
+    parser.add_argument("--quick", action="store_true", help="smoke run: 3 worlds of 60 s, 1-2 epochs (minutes)")
+    parser.add_argument("--duration", type=float, metavar="S", help=f"sim seconds per world (default {d.duration:g})")
+    parser.add_argument("--train-seeds", type=_seeds, metavar="A,B,..", help=f"default {d.train_seeds}")
+    parser.add_argument("--ssl-seed", type=int, metavar="N", help=f"the self-supervised world (default {d.ssl_seed})")
+    parser.add_argument("--eval-seeds", type=_seeds, metavar="A,B,..", help=f"default {d.eval_seeds}")
+    parser.add_argument("--jobs", type=int, metavar="N", help=f"collection runs at a time (default {d.jobs})")
+    parser.add_argument("--threads", type=int, metavar="N", help=f"torch threads (default {d.threads})")
+    parser.add_argument("--no-snapshots", action="store_true", help="no rviz snapshots")
+    parser.add_argument(
+        "--out", type=pathlib.Path, metavar="DIR", help="folder of the runs and of 'latest' (default results/)"
+    )
+
+
+def config_from_args(args: argparse.Namespace) -> PipelineConfig:
+    config = QUICK if args.quick else PipelineConfig()
+    changes = {
+        "duration": args.duration,
+        "train_seeds": args.train_seeds,
+        "ssl_seed": args.ssl_seed,
+        "eval_seeds": args.eval_seeds,
+        "jobs": args.jobs,
+        "threads": args.threads,
+    }
+    config = dataclasses.replace(config, **{k: v for k, v in changes.items() if v is not None})
+    if args.no_snapshots:
+        config = dataclasses.replace(config, snapshots=False)
+    if config.duration <= 0 or config.jobs < 1 or config.threads < 1:
+        raise ValueError("--duration must be > 0, --jobs and --threads >= 1")
+    seeds = [s for _, s in config.worlds()]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"a world seed is used twice ({seeds}): evaluation worlds must be unseen")
+    return config
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        config = config_from_args(args)
+    except ValueError as err:
+        print(f"ssma scenario: {err}", file=sys.stderr)
+        return 2
+    if shutil.which("roslaunch") is None:
+        print("ssma scenario: roslaunch not found: run `make scenario` or source scripts/env.sh", file=sys.stderr)
+        return 2
+    try:
+        return run_pipeline(config, args.out)
+    except RuntimeError as err:
+        print(f"ssma scenario: {err}", file=sys.stderr)
+        return 2
