@@ -6,12 +6,14 @@
   <arg name="out_dir" default="/tmp/ssma_scenario"/>
   <arg name="snapshot_times" default="[20.0, 150.0, 290.0]"/>
   <arg name="snapshots" default="true"/>
+  <arg name="camera" default="true"/>
 
   <include file="$(dirname)/collect.launch">
     <arg name="seed" value="$(arg seed)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     <arg name="duration" value="$(arg duration)"/>
     <arg name="out_dir" value="$(arg out_dir)"/>
+    <arg name="camera" value="$(arg camera)"/>
   </include>
 
   <node if="$(arg snapshots)" pkg="ssma_eval" type="snapshot_node.py" name="snapshots" output="screen">

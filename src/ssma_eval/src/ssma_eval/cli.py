@@ -27,7 +27,9 @@ COMMANDS = (
     Command("train-lstm", "ssma_learning.commands", "train the proprioceptive LSTM (sim or BorealTC logs)"),
     Command("train-cnn", "ssma_learning.ros.cnn_command", "train the BEV segmentation CNN on bev-dataset runs"),
     Command("bev-dataset", "ssma_learning.ros.bev_command", "bird's-eye-view images and masks from runs"),
+    Command("map-eval", "ssma_eval.map_eval", "Table 3: CNN, LSTM and combined maps of a run against its ground truth"),
     Command("train-ssl", "ssma_learning.ros.ssl_command", "self-supervised BEV head from LSTM labels of a drive"),
+    Command("score-lstm", "ssma_learning.ros.lstm_score_command", "LSTM estimates of drives against ground truth"),
 )
 
 

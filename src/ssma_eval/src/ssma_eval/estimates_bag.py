@@ -12,13 +12,16 @@ One pass over a run's collect.bag:
   segmenters on the bird's-eye view of the camera frames, the way visual_node makes them,
   for one frame every 1/visual_rate s (the CNN is the costly part; see VisualRate below).
 
-Each estimate is written at the bag time at which its inputs were complete, so a replay
-delivers it after the transforms it needs.
+The bag is written on the stamps' time line (the recording's receive times trail the stamps
+by up to ~2 s under load; see stamp_order): each transform at its stamp, each estimate just
+after the inputs and transforms of its stamp, so that ``rosbag play --clock`` delivers every
+estimate after the transform map_node looks up for it, as a live system without latency would.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import math
 import pathlib
 import sys
@@ -47,6 +50,10 @@ class EstimatesConfig:
     base_frame: str = "base_link"  #: visual_node's ~base_frame
     ground_z: float = -0.17  #: visual_node's ~ground_z (m, flat ground in base_link)
     batch: int = 8  #: BEV frames per CNN call
+    #: s after its stamp a BEV is played: after the transform of its stamp (TF at 50 Hz),
+    #: with a margin for map_node's TF listener at a fast replay
+    visual_delay: float = 0.1
+    max_lag: float = 3.0  #: s a message's bag time may trail its stamp (see stamp_order)
     path_rate: float = 2.0  #: Hz of the driven path kept for the figure
     imu_topic: str = "/imu/data"
     state_topic: str = "/vehicle/state"
@@ -60,9 +67,9 @@ class EstimatesConfig:
 
 def make_online_estimator(checkpoint: str | pathlib.Path, learning_config: str | pathlib.Path | None = None):
     """The OnlineEstimator proprio_node builds from ~checkpoint and ~learning_config."""
+    from ssma_learning.checkpoint import load_checkpoint
     from ssma_learning.config import default_config_path, from_mapping, load_yaml
     from ssma_learning.labeling import GoNoGoLabeler, LabelerConfig
-    from ssma_learning.checkpoint import load_checkpoint
     from ssma_learning.online import OnlineConfig, OnlineEstimator
 
     config = load_yaml(learning_config if learning_config is not None else default_config_path())
@@ -75,6 +82,7 @@ def mobility_estimate_msg(est, frame_id: str, pose_at):
     """ssma_msgs/MobilityEstimate of an online Estimate; ``pose_at(stamp, pose)`` fills the
     pose of base_link in ``frame_id`` at the window's middle."""
     import rospy
+
     from ssma_msgs.msg import MobilityEstimate
 
     msg = MobilityEstimate()
@@ -179,10 +187,148 @@ class EstimatesResult:
     bag: pathlib.Path
     start: float  #: s, bag time of the first message written
     end: float  #: s, bag time of the last
-    counts: dict  #: messages written per topic
-    geometry: dict  #: map_node visual/ parameters per visual topic's map ("cnn", "combined")
+    counts: dict  #: messages written per topic; "late": input messages dropped (see stamp_order)
+    geometry: dict  #: map_node visual/ parameters per visual map ("cnn", "combined")
     path_xy: np.ndarray  #: (N, 2) base_link in the map frame at path_rate
     wall_s: float
+
+
+def stamp_order(messages, max_lag: float, late: dict):
+    """(stamp, topic, msg, bag time, header) of bag messages in header-stamp order.
+
+    A recording's receive times (its bag times) trail the stamps by a varying lag (up to
+    ~2 s on a loaded machine), so in bag order a camera frame can come before the transforms
+    of its stamp. Messages wait in a heap until the bag time is ``max_lag`` past their stamp;
+    one later than that, older than what its topic already gave, is dropped and counted in
+    ``late[topic]`` (the estimator would take an older sample for a restarted stream).
+    """
+    heap, seq, released = [], 0, {}
+    for topic, msg, t, header in messages:
+        stamp = _stamp(topic, msg, t)
+        heapq.heappush(heap, (stamp, seq, topic, msg, t, header))
+        seq += 1
+        now = t.to_sec()
+        while heap and heap[0][0] <= now - max_lag:
+            yield from _release(heapq.heappop(heap), released, late)
+    while heap:
+        yield from _release(heapq.heappop(heap), released, late)
+
+
+def _stamp(topic, msg, t) -> float:
+    if hasattr(msg, "header"):
+        return msg.header.stamp.to_sec()
+    if topic == "/tf_static":
+        return -math.inf  # first: every lookup needs it
+    if getattr(msg, "transforms", None):
+        return msg.transforms[0].header.stamp.to_sec()
+    return t.to_sec()
+
+
+def _release(item, released: dict, late: dict):
+    stamp, _, topic, msg, t, header = item
+    if stamp < released.get(topic, -math.inf):
+        late[topic] = late.get(topic, 0) + 1
+        return
+    released[topic] = stamp
+    yield stamp, topic, msg, t, header
+
+
+class _Writer:
+    """The estimates of a stream of stamp-ordered messages, written to ``out``."""
+
+    def __init__(self, out, estimator, models: dict, projectors: dict, config: EstimatesConfig, map_frame: str):
+        self.out, self.estimator, self.models, self.projectors = out, estimator, models, projectors
+        self.config, self.map_frame = config, map_frame
+        self.track = _TfTrack()
+        self.counts = {"/tf": 0, "/tf_static": 0, PROPRIO_TOPIC: 0, **{t: 0 for t in VISUAL_TOPICS.values()}}
+        self.pending: list[tuple] = []  # (stamp, image) of frames waiting for the CNN
+        self.path: list[tuple[float, float]] = []
+        self.first = self.last = None
+        self.next_tick = self.next_frame = self.next_path = None
+
+    def _write(self, topic: str, msg, t: float, header=None) -> None:
+        import rospy
+
+        self.out.write(topic, msg, rospy.Time.from_sec(max(t, 0.0)), connection_header=header)
+        self.counts[topic] += 1
+        self.first = t if self.first is None else min(self.first, t)
+        self.last = t if self.last is None else max(self.last, t)
+
+    def add(self, stamp: float, topic: str, msg, t, header) -> None:
+        from ssma_learning.online import STATE_FIELDS
+
+        cfg = self.config
+        if math.isfinite(stamp):
+            # proprio_node's timer: at each tick, the estimate of what has arrived by then
+            if self.next_tick is None:
+                self.next_tick = stamp
+            while stamp >= self.next_tick:
+                est = self.estimator.estimate()
+                if est is not None:
+                    self._write(
+                        PROPRIO_TOPIC, mobility_estimate_msg(est, cfg.proprio_frame, self._pose_at), self.next_tick
+                    )
+                self.next_tick += 1.0 / cfg.proprio_rate
+        if topic == "/tf_static":
+            self.track.add(msg, True)
+            self._write(topic, msg, t.to_sec(), header)
+        elif topic == "/tf":
+            self.track.add(msg, False)
+            self._write(topic, msg, stamp, header)  # at its stamp: the replay's clock is the stamps'
+            if self.next_path is None or stamp >= self.next_path:
+                xy = self.track.xy(self.map_frame, cfg.base_frame, stamp)
+                if xy is not None:
+                    self.path.append(xy)
+                    self.next_path = stamp + 1.0 / cfg.path_rate
+        elif topic == cfg.imu_topic:
+            a, w, q = msg.linear_acceleration, msg.angular_velocity, msg.orientation
+            self.estimator.add_imu(stamp, (a.x, a.y, a.z), (w.x, w.y, w.z), (q.x, q.y, q.z, q.w))
+        elif topic == cfg.state_topic:
+            fields = {f: getattr(msg, f) for f in STATE_FIELDS}
+            fields["wheel_rpm"] = tuple(msg.wheel_rpm)
+            self.estimator.add_state(stamp, fields)
+        elif topic == cfg.image_topic:
+            self._add_image(stamp, msg)
+
+    def _add_image(self, stamp: float, msg) -> None:
+        projector = next(iter(self.projectors.values()))
+        if msg.encoding not in ("rgb8", "bgr8") or (msg.width, msg.height) != (projector.width, projector.height):
+            return
+        period = 1.0 / self.config.visual_rate
+        # The first frame at or after each tick of a visual_rate grid.
+        if self.next_frame is not None and stamp < self.next_frame:
+            return
+        self.next_frame = stamp + period if self.next_frame is None else self.next_frame + period
+        while self.next_frame <= stamp:
+            self.next_frame += period
+        img = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.step)[:, : msg.width * 3]
+        img = img.reshape(msg.height, msg.width, 3)
+        self.pending.append((stamp, np.ascontiguousarray(img[..., ::-1] if msg.encoding == "bgr8" else img)))
+        if len(self.pending) >= self.config.batch:
+            self.flush()
+
+    def flush(self) -> None:
+        """Segments the pending frames; each is written visual_delay after its stamp, when
+        the transforms of its stamp have been played."""
+        import rospy
+
+        if not self.pending:
+            return
+        for key, projector in self.projectors.items():
+            warped = [projector.project(img) for _, img in self.pending]
+            bevs = np.stack([b for b, _ in warped])
+            valid = np.stack([v for _, v in warped])
+            for name, seg in self.models.items():
+                if dataclasses.astuple(seg.bev) != key:
+                    continue
+                probs = bev_probabilities(seg.model, bevs, valid)
+                for (stamp, _), p in zip(self.pending, probs, strict=True):
+                    msg = probs_image_msg(rospy.Time.from_sec(stamp), self.config.base_frame, p)
+                    self._write(VISUAL_TOPICS[name], msg, stamp + self.config.visual_delay)
+        self.pending.clear()
+
+    def _pose_at(self, stamp: float, pose) -> None:
+        self.track.pose_at(self.config.proprio_frame, self.config.base_frame, stamp, pose)
 
 
 def _load_segmenters(paths: dict[str, pathlib.Path]) -> dict:
@@ -207,17 +353,17 @@ def write_estimates_bag(
     progress=None,
 ) -> EstimatesResult:
     """Writes ``out_bag`` from ``collect_bag``; ``segmenters`` maps "cnn" and "combined" to
-    checkpoints. ``progress(bag_time, start, end)`` is called now and then."""
+    checkpoints. ``progress(bag_time, start, end)`` is called about every 10 s of bag time."""
     import rosbag
-    import rospy
 
     from ssma_learning.bev import BevProjector
     from ssma_learning.checkpoint import CheckpointError
-    from ssma_learning.online import STATE_FIELDS
     from ssma_learning.ros.bag_source import BagReadError, read_camera_geometry
 
     config = config or EstimatesConfig()
     t_wall = time.monotonic()
+    if not collect_bag.is_file():
+        raise EstimatesError(f"{collect_bag}: no such bag")
     try:
         estimator = make_online_estimator(lstm)
     except CheckpointError as err:
@@ -234,34 +380,6 @@ def write_estimates_bag(
             projectors[key] = BevProjector(K, T, size, seg.bev, ground_z=config.ground_z)
         geometry[name] = map_geometry(seg.bev, config.ground_z)
 
-    track = _TfTrack()
-    counts = {"/tf": 0, "/tf_static": 0, PROPRIO_TOPIC: 0, **{t: 0 for t in VISUAL_TOPICS.values()}}
-    pending: list[tuple] = []  # (bag time, stamp, image) of frames waiting for the CNN
-    path = []
-    first = last = None
-    next_tick = next_frame = next_path = None
-    frame_period = 1.0 / config.visual_rate
-    topics = ["/tf", "/tf_static", config.imu_topic, config.state_topic, config.image_topic]
-
-    def flush(out) -> None:
-        if not pending:
-            return
-        for key, projector in projectors.items():
-            warped = [projector.project(img) for _, _, img in pending]
-            bevs = np.stack([b for b, _ in warped])
-            valid = np.stack([v for _, v in warped])
-            for name, seg in models.items():
-                if dataclasses.astuple(seg.bev) != key:
-                    continue
-                probs = bev_probabilities(seg.model, bevs, valid)
-                for (t, stamp, _), p in zip(pending, probs):
-                    out.write(VISUAL_TOPICS[name], probs_image_msg(stamp, config.base_frame, p), t)
-                    counts[VISUAL_TOPICS[name]] += 1
-        pending.clear()
-
-    def pose_at(stamp, pose):
-        track.pose_at(config.proprio_frame, config.base_frame, stamp, pose)
-
     try:
         src = rosbag.Bag(str(collect_bag), "r")
     except Exception as err:  # rosbag raises many kinds for a corrupt or truncated file
@@ -269,77 +387,35 @@ def write_estimates_bag(
     out_bag.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_bag.with_name(out_bag.name + ".tmp")
     start_time, end_time = src.get_start_time(), src.get_end_time()
+    topics = ["/tf", "/tf_static", config.imu_topic, config.state_topic, config.image_topic]
+    late: dict[str, int] = {}
+    next_progress = start_time
     try:
         with src, rosbag.Bag(str(tmp), "w", compression="lz4") as out, warnings.catch_warnings():
             # The bag's messages are of classes generated from its own definitions; tf2 warns
             # that they are not geometry_msgs' and then reads them just the same.
             warnings.filterwarnings("ignore", message="(translation|rotation) should be of type")
-            for topic, msg, t, header in src.read_messages(topics=topics, return_connection_header=True):
-                now = t.to_sec()
-                first = now if first is None else first
-                last = now
-                # proprio_node's timer: estimates from what had arrived by each tick
-                if next_tick is None:
-                    next_tick = now
-                while now >= next_tick:
-                    est = estimator.estimate()
-                    if est is not None:
-                        out.write(PROPRIO_TOPIC, mobility_estimate_msg(est, config.proprio_frame, pose_at),
-                                  rospy.Time.from_sec(next_tick))
-                        counts[PROPRIO_TOPIC] += 1
-                    next_tick += 1.0 / config.proprio_rate
-                if topic in ("/tf", "/tf_static"):
-                    track.add(msg, topic == "/tf_static")
-                    out.write(topic, msg, t, connection_header=header)
-                    counts[topic] += 1
-                    if next_path is None or now >= next_path:
-                        xy = track.xy(map_frame, config.base_frame, now)
-                        if xy is not None:
-                            path.append(xy)
-                            next_path = now + 1.0 / config.path_rate
-                elif topic == config.imu_topic:
-                    a, w, q = msg.linear_acceleration, msg.angular_velocity, msg.orientation
-                    estimator.add_imu(
-                        msg.header.stamp.to_sec(), (a.x, a.y, a.z), (w.x, w.y, w.z), (q.x, q.y, q.z, q.w)
-                    )
-                elif topic == config.state_topic:
-                    fields = {f: getattr(msg, f) for f in STATE_FIELDS}
-                    fields["wheel_rpm"] = tuple(msg.wheel_rpm)
-                    estimator.add_state(msg.header.stamp.to_sec(), fields)
-                elif topic == config.image_topic:
-                    stamp = msg.header.stamp.to_sec()
-                    if msg.encoding not in ("rgb8", "bgr8") or (msg.width, msg.height) != size:
-                        continue
-                    # The first frame at or after each tick of a visual_rate grid.
-                    if next_frame is not None and stamp < next_frame:
-                        continue
-                    next_frame = stamp + frame_period if next_frame is None else next_frame + frame_period
-                    while next_frame <= stamp:
-                        next_frame += frame_period
-                    img = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.step)[:, : msg.width * 3]
-                    img = img.reshape(msg.height, msg.width, 3)
-                    if msg.encoding == "bgr8":
-                        img = img[..., ::-1]
-                    pending.append((t, msg.header.stamp, np.ascontiguousarray(img)))
-                    if len(pending) >= config.batch:
-                        flush(out)
-                        if progress is not None:
-                            progress(now, start_time, end_time)
-            flush(out)
-    except EstimatesError:
-        raise
+            writer = _Writer(out, estimator, models, projectors, config, map_frame)
+            messages = src.read_messages(topics=topics, return_connection_header=True)
+            for stamp, topic, msg, t, header in stamp_order(messages, config.max_lag, late):
+                writer.add(stamp, topic, msg, t, header)
+                if progress is not None and t.to_sec() >= next_progress:
+                    progress(t.to_sec(), start_time, end_time)
+                    next_progress += 10.0
+            writer.flush()
     except Exception as err:
         tmp.unlink(missing_ok=True)
         raise EstimatesError(f"{collect_bag}: cannot replay ({type(err).__name__}: {err})") from err
     tmp.replace(out_bag)
+    counts = dict(writer.counts, late=late)
     if counts[PROPRIO_TOPIC] == 0:
-        print(f"map-eval: warning: no LSTM estimate from {collect_bag} (too short?)", file=sys.stderr)
+        print(f"ssma map-eval: warning: no LSTM estimate from {collect_bag} (too short?)", file=sys.stderr)
     return EstimatesResult(
         out_bag,
-        first if first is not None else math.nan,
-        last if last is not None else math.nan,
+        writer.first if writer.first is not None else math.nan,
+        writer.last if writer.last is not None else math.nan,
         counts,
         geometry,
-        np.asarray(path, float).reshape(-1, 2),
+        np.asarray(writer.path, float).reshape(-1, 2),
         time.monotonic() - t_wall,
     )

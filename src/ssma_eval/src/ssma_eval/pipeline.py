@@ -279,7 +279,7 @@ class Stages:
         argv = ["map-eval", str(evals[0])]
         for flag, path in zip(args, ckpts.values(), strict=True):
             argv += [flag, str(path)]
-        argv += ["--threads", str(self.config.threads), "--out", str(self.run_dir / "map")]
+        argv += ["--threads", str(self.config.threads), "--delete-bag", "--out", str(self.run_dir / "map")]
         return self.command("map", argv)
 
 

@@ -39,6 +39,10 @@ class ScenarioConfig:
     seed: int = 1
     duration: float = 300.0  #: s of sim time
     snapshots: bool = True
+    camera: bool = True  #: False: no camera rendering (proprioception only, ~20x faster)
+    #: the sim's real-time factor when no snapshots are taken; 0: as fast as it runs. An
+    #: unthrottled camera-less sim (~150x) outruns the driver and rosbag: throttle it
+    real_time_factor: float = 0.0
     #: s of sim time of the rviz snapshots, for a run of reference_duration; other
     #: durations scale them
     snapshot_times: tuple[float, ...] = (20.0, 150.0, 290.0)
@@ -131,8 +135,12 @@ def launch_command(
         f"snapshot_times:=[{times}]",
         f"snapshots:={'true' if config.snapshots else 'false'}",
     ]
+    if not config.camera and "camera" in declared:
+        command.append("camera:=false")
     if config.snapshots and "real_time_factor" in declared:
         command.append(f"real_time_factor:={config.snapshot_real_time_factor}")
+    elif config.real_time_factor > 0 and "real_time_factor" in declared:
+        command.append(f"real_time_factor:={config.real_time_factor}")
     return command
 
 

@@ -81,7 +81,9 @@ class ClassGrid:
         """This grid's classes on ``other``'s cells (same resolution, offsets a whole number
         of cells); ``fill`` where this grid has no cell."""
         if abs(self.resolution - other.resolution) > 1e-6 * other.resolution:
-            raise ValueError(f"grid resolution {self.resolution} m differs from the ground truth's {other.resolution} m")
+            raise ValueError(
+                f"grid resolution {self.resolution} m differs from the ground truth's {other.resolution} m"
+            )
         dx = (self.origin_x - other.origin_x) / other.resolution
         dy = (self.origin_y - other.origin_y) / other.resolution
         if abs(dx - round(dx)) > 1e-3 or abs(dy - round(dy)) > 1e-3:

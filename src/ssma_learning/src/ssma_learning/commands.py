@@ -168,6 +168,8 @@ def _train(args: argparse.Namespace) -> dict:
             splits = group_splits(data.groups, protocol_cfg.folds, args.seed)
             make_sets = window_sets(data.features, data.labels, chosen)
         extra |= {
+            "rate": float(data.meta.get("rate", 100.0)),
+            "context": float(data.meta.get("context", 0.0)),
             "dataset": str(args.dataset),
             "protocol": protocol,
             "config_hash": data.meta.get("config_hash"),

@@ -100,11 +100,12 @@ def window_features(
     t_imu = check_times(arrays.t_imu, "t_imu")
     t_state = check_times(arrays.t_state, "t_state")
     needed = {name for name in features.names if name in arrays.state}
+    needed |= {name[: -len("_lp")] for name in features.names if name.endswith("_lp")} & set(arrays.state)
     state_on_imu = {
         name: resample(t_state, arrays.state[name], t_imu, "hold" if name in HELD_STATE_FIELDS else "linear")
         for name in needed
     }
-    per_sample = sim_features(arrays.imu, state_on_imu, features.names)
+    per_sample = sim_features({**arrays.imu, "t": t_imu}, state_on_imu, features.names)
     starts = np.asarray(starts, dtype=float).reshape(-1)
     grid = starts[:, None] + np.arange(window)[None, :] / rate
     x = interpolate(t_imu, per_sample, grid.ravel())
@@ -147,7 +148,7 @@ def build_sim_dataset(
     out_dir: str | pathlib.Path,
     labeler_config: LabelerConfig,
     feature_config: SimFeatureConfig,
-    rate: float = 100.0,
+    rate: float | None = None,
     wheel_radius: float = 0.0,
     log: Callable[[str], None] = print,
 ) -> dict:
@@ -155,6 +156,7 @@ def build_sim_dataset(
     A source whose ``load`` or build raises OSError, ValueError, KeyError or
     RuntimeError (a reader's error for a corrupt or truncated bag, e.g.
     ros.bag_source.BagReadError) is reported by name and path and skipped."""
+    rate = feature_config.rate if rate is None else rate
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     labeler = GoNoGoLabeler(labeler_config)
@@ -197,6 +199,7 @@ def build_sim_dataset(
         "class_names": list(SIM_CLASS_NAMES),
         "rate": rate,
         "window": labeler_config.window,
+        "context": feature_config.context,
         "hop": labeler_config.hop,
         "wheel_radius": wheel_radius,
         "labeler": dataclasses.asdict(labeler_config),

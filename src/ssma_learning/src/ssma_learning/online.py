@@ -15,7 +15,7 @@ import numpy as np
 
 from ssma_learning.checkpoint import MobilityClassifier
 from ssma_learning.datasets import SimArrays, wheel_surface_speed, window_features
-from ssma_learning.features import SimFeatureConfig
+from ssma_learning.features import VIB_MEAN, SimFeatureConfig
 from ssma_learning.labeling import Cause, GoNoGoEvent, GoNoGoLabeler, Mobility
 
 STATE_FIELDS = (
@@ -33,7 +33,7 @@ STATE_FIELDS = (
 @dataclasses.dataclass(frozen=True)
 class OnlineConfig:
     rate: float = 100.0  #: Hz, the feature time base (the dataset's)
-    buffer: float = 12.0  #: s of samples kept (labeler windows need a reference before them)
+    buffer: float = 12.0  #: s of samples kept at least (labeler windows need a reference before them)
     max_gap: float = 0.5  #: s; a longer gap in the IMU resets the buffer
     wheel_radius: float = 0.17  #: m, for the labeler's wheel-spin rule (0: off)
 
@@ -53,7 +53,9 @@ class OnlineEstimator:
         self.classifier = classifier
         self.labeler = labeler
         self.config = config or OnlineConfig()
-        self.features = SimFeatureConfig(names=tuple(classifier.feature_names))
+        self.features = SimFeatureConfig(names=tuple(classifier.feature_names), rate=self.config.rate)
+        # The classifier's window (with its context) and the causal channels' history.
+        self._buffer = max(self.config.buffer, classifier.window / self.config.rate + VIB_MEAN + 1.0)
         self._imu = collections.deque()
         self._state = collections.deque()
         self.dropped = 0  #: samples with NaN/inf, not used
@@ -82,7 +84,7 @@ class OnlineEstimator:
         if self._imu and t <= self._imu[-1][0]:
             return False
         self._imu.append((t, sample))
-        while self._imu and self._imu[0][0] < t - self.config.buffer:
+        while self._imu and self._imu[0][0] < t - self._buffer:
             self._imu.popleft()
         return True
 
@@ -97,7 +99,7 @@ class OnlineEstimator:
         if self._state and t <= self._state[-1][0]:
             return False
         self._state.append((t, values))
-        while len(self._state) > 2 and self._state[1][0] < t - self.config.buffer:
+        while len(self._state) > 2 and self._state[1][0] < t - self._buffer:
             self._state.popleft()
         return True
 

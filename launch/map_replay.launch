@@ -1,0 +1,72 @@
+<!-- Replays an estimates bag (written by `ssma map-eval`) into three mobility maps, one per
+     column of the paper's Table 3, under sim time:
+       cnn/map       the CNN's BEV probabilities only        (/cnn/visual_probs)
+       lstm/map      the LSTM's proprioceptive estimates only (/mobility/proprio)
+       combined/map  proprioception + the self-supervised CNN (/mobility/proprio, /combined/visual_probs)
+     Each map_node takes config/map.yaml; `visual/` describes the BEV the probabilities are on
+     (visual_node's ~map_geometry: default 128 x 128 at 0.08 m, 2.65 m ahead, ground 0.17 m
+     below base_link). ~save_map writes <out_dir>/<name>.ot, .bt and <out_dir>/<name>_grid/.
+     With pause:=true the bag starts paused (its clock already runs, so the maps start) until
+     /play/pause_playback is called with data: false; `ssma map-eval` does that once the three
+     maps answer, and calls each ~save_map when the bag has ended. -->
+<launch>
+  <arg name="bag"/>
+  <arg name="out_dir" default="/tmp/ssma_map_replay"/>
+  <arg name="rate" default="1.0"/>
+  <arg name="pause" default="false"/>
+  <arg name="visual_resolution" default="0.08"/>
+  <arg name="visual_x_min" default="2.65"/>
+  <arg name="visual_y_min" default="-5.12"/>
+  <arg name="visual_ground_z" default="-0.17"/>
+  <!-- the self-supervised CNN may be trained on another BEV grid -->
+  <arg name="combined_visual_resolution" default="$(arg visual_resolution)"/>
+  <arg name="combined_visual_x_min" default="$(arg visual_x_min)"/>
+  <arg name="combined_visual_y_min" default="$(arg visual_y_min)"/>
+  <arg name="combined_visual_ground_z" default="$(arg visual_ground_z)"/>
+  <!-- the products are not needed here (~save_map builds the class grid itself) -->
+  <arg name="publish_rate" default="0.2"/>
+
+  <param name="use_sim_time" value="true"/>
+
+  <node if="$(arg pause)" pkg="rosbag" type="play" name="play" args="--clock --pause -r $(arg rate) $(arg bag)"/>
+  <node unless="$(arg pause)" pkg="rosbag" type="play" name="play" args="--clock -r $(arg rate) $(arg bag)"/>
+
+  <group ns="cnn">
+    <node pkg="ssma_map" type="map_node" name="map">
+      <rosparam command="load" file="$(dirname)/../config/map.yaml"/>
+      <param name="map_path" value="$(arg out_dir)/cnn"/>
+      <param name="publish_rate" type="double" value="$(arg publish_rate)"/>
+      <param name="markers/enabled" value="false"/>
+      <param name="visual/resolution" type="double" value="$(arg visual_resolution)"/>
+      <param name="visual/x_min" type="double" value="$(arg visual_x_min)"/>
+      <param name="visual/y_min" type="double" value="$(arg visual_y_min)"/>
+      <param name="visual/ground_z" type="double" value="$(arg visual_ground_z)"/>
+      <remap from="mobility/visual_probs" to="/cnn/visual_probs"/>
+    </node>
+  </group>
+
+  <group ns="lstm">
+    <node pkg="ssma_map" type="map_node" name="map">
+      <rosparam command="load" file="$(dirname)/../config/map.yaml"/>
+      <param name="map_path" value="$(arg out_dir)/lstm"/>
+      <param name="publish_rate" type="double" value="$(arg publish_rate)"/>
+      <param name="markers/enabled" value="false"/>
+      <remap from="mobility/proprio" to="/mobility/proprio"/>
+    </node>
+  </group>
+
+  <group ns="combined">
+    <node pkg="ssma_map" type="map_node" name="map">
+      <rosparam command="load" file="$(dirname)/../config/map.yaml"/>
+      <param name="map_path" value="$(arg out_dir)/combined"/>
+      <param name="publish_rate" type="double" value="$(arg publish_rate)"/>
+      <param name="markers/enabled" value="false"/>
+      <param name="visual/resolution" type="double" value="$(arg combined_visual_resolution)"/>
+      <param name="visual/x_min" type="double" value="$(arg combined_visual_x_min)"/>
+      <param name="visual/y_min" type="double" value="$(arg combined_visual_y_min)"/>
+      <param name="visual/ground_z" type="double" value="$(arg combined_visual_ground_z)"/>
+      <remap from="mobility/proprio" to="/mobility/proprio"/>
+      <remap from="mobility/visual_probs" to="/combined/visual_probs"/>
+    </node>
+  </group>
+</launch>
