@@ -4,7 +4,7 @@
        lstm/map      the LSTM's proprioceptive estimates only (/mobility/proprio)
        combined/map  proprioception + the self-supervised CNN (/mobility/proprio, /combined/visual_probs)
      Each map_node takes config/map.yaml; `visual/` describes the BEV the probabilities are on
-     (visual_node's ~map_geometry: default 128 x 128 at 0.08 m, 2.65 m ahead, ground 0.17 m
+     (visual_node's ~map_geometry: default 128 x 128 at 0.05 m, 2.65 m ahead, ground 0.17 m
      below base_link). ~save_map writes <out_dir>/<name>.ot, .bt and <out_dir>/<name>_grid/.
      With pause:=true the bag starts paused (its clock already runs, so the maps start) until
      /play/pause_playback is called with data: false; `ssma map-eval` does that once the three
@@ -14,9 +14,9 @@
   <arg name="out_dir" default="/tmp/ssma_map_replay"/>
   <arg name="rate" default="1.0"/>
   <arg name="pause" default="false"/>
-  <arg name="visual_resolution" default="0.08"/>
+  <arg name="visual_resolution" default="0.05"/>
   <arg name="visual_x_min" default="2.65"/>
-  <arg name="visual_y_min" default="-5.12"/>
+  <arg name="visual_y_min" default="-3.2"/>
   <arg name="visual_ground_z" default="-0.17"/>
   <!-- the self-supervised CNN may be trained on another BEV grid -->
   <arg name="combined_visual_resolution" default="$(arg visual_resolution)"/>

@@ -3,7 +3,7 @@
 plus MobileNetV2 segmentation (eval, no_grad, batch 1), as visual_node runs it.
 
 Prints JSON: median and 90th percentile ms of warp, inference and their sum at the default
-BEV (BevConfig: 128x128 cells at 0.08 m) and at the paper's 500x500 input. The camera is
+BEV (BevConfig: 128x128 cells at 0.05 m) and at the paper's 500x500 input. The camera is
 the simulator's (320x240, 60 degrees horizontal field of view, config/sensors.yaml),
 pitched down 20 degrees. Target: warp + inference <= 20 ms at the default size.
 
@@ -77,7 +77,7 @@ def main() -> int:
     torch.manual_seed(0)
     model = MobileNetSegmenter(SegmentationConfig(width_mult=args.width_mult)).eval()
     default = BevConfig()
-    paper = BevConfig(resolution=default.length / 500)  # same 10.24 m square, 500x500 cells
+    paper = BevConfig(resolution=default.length / 500)  # same 6.4 m square, 500x500 cells
     results = {
         "threads": torch.get_num_threads(),
         "width_mult": args.width_mult,

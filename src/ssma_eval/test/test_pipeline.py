@@ -20,8 +20,8 @@ def parse(*argv):
 
 
 def test_worlds_are_named_by_role_and_seed():
-    cfg = PipelineConfig(train_seeds=(1, 2), ssl_seed=5, eval_seeds=(7,))
-    assert cfg.worlds() == [("train-1", 1), ("train-2", 2), ("ssl-5", 5), ("eval-7", 7)]
+    cfg = PipelineConfig(train_seeds=(1, 2), proprio_seeds=(3,), ssl_seed=5, eval_seeds=(7,))
+    assert cfg.worlds() == [("train-1", 1), ("train-2", 2), ("proprio-3", 3), ("ssl-5", 5), ("eval-7", 7)]
 
 
 def test_options_override_the_defaults_and_quick():
@@ -43,7 +43,8 @@ def test_a_world_seed_used_twice_is_refused():
 
 
 def test_recall_rows_from_every_metrics_layout():
-    seg = {"classes": {"low": {"recall": 90.0}, "medium": {"recall": 80.0}, "high": {"recall": 70.0}}, "mean_recall": 80}
+    classes = {"low": {"recall": 90.0}, "medium": {"recall": 80.0}, "high": {"recall": 70.0}}
+    seg = {"classes": classes, "mean_recall": 80}
     assert recall_row(seg) == {"low": 90.0, "medium": 80.0, "high": 70.0, "mean": 80.0}
     lstm = {"recall": {"low": 50.0, "medium": 60.0, "high": 70.0}, "mean_recall": 60.0}
     assert recall_row(lstm)["mean"] == 60.0
@@ -97,7 +98,10 @@ def test_stages_skip_without_inputs_and_record_failures(tmp_path, monkeypatch):
 def test_report_says_what_is_missing(tmp_path):
     summary = {
         "config": json.loads(json.dumps(PipelineConfig().__dict__)),
-        "stages": {"collect": {"status": "ok", "wall_s": 10.0}, "cnn": {"status": "skipped", "wall_s": 0, "reason": "r"}},
+        "stages": {
+            "collect": {"status": "ok", "wall_s": 10.0},
+            "cnn": {"status": "skipped", "wall_s": 0, "reason": "r"},
+        },
         "wall_time_s": 12.0,
         "worlds": {"train-11": {"seed": 11, "sim": {"distance_m": 100.0, "nogo_events": {"traction": 2}}}},
         "git_commit": "abc",

@@ -4,6 +4,8 @@ Worlds (each a procedurally generated world of its own seed, one collection run 
 
 - ``train-<seed>``: the supervised models learn from these: the LSTM from the Go/No-Go
   labeler's labels, the supervised CNN from the ground-truth (full) masks;
+- ``proprio-<seed>``: camera-less drives (no rendering: cheap), more labeled windows for
+  the LSTM (the No-Go classes are rare: a world gives a few dozen medium windows);
 - ``ssl-<seed>``: the self-supervised drive: the online head learns from the LSTM's
   labels projected onto the BEV frames, nothing else (rviz snapshots are taken here);
 - ``eval-<seed>``: never trained on by any model: every validation figure (Table 1's
@@ -50,9 +52,12 @@ class PipelineConfig:
     """The default scenario; ``--quick`` is QUICK. Seeds are world (and driver) seeds."""
 
     train_seeds: tuple[int, ...] = (11, 12, 13, 14)
+    proprio_seeds: tuple[int, ...] = (41, 42, 43, 44, 45, 46)
     ssl_seed: int = 21
     eval_seeds: tuple[int, ...] = (31, 32)
     duration: float = 300.0  #: s of sim time per world
+    #: real-time factor of the camera-less drives (unthrottled they outrun rosbag and the driver)
+    proprio_real_time_factor: float = 12.0
     jobs: int = 2  #: collection runs at a time
     snapshots: bool = True  #: rviz snapshots of the ssl world's drive
     threads: int = 2  #: torch threads of the training stages
@@ -65,13 +70,21 @@ class PipelineConfig:
     def worlds(self) -> list[tuple[str, int]]:
         return (
             [(f"train-{s}", s) for s in self.train_seeds]
+            + [(f"proprio-{s}", s) for s in self.proprio_seeds]
             + [(f"ssl-{self.ssl_seed}", self.ssl_seed)]
             + [(f"eval-{s}", s) for s in self.eval_seeds]
         )
 
 
 QUICK = PipelineConfig(
-    train_seeds=(11,), eval_seeds=(31,), duration=60.0, lstm_epochs=2, cnn_epochs=1, train_spacing=1.0, eval_spacing=1.0
+    train_seeds=(11,),
+    proprio_seeds=(),
+    eval_seeds=(31,),
+    duration=60.0,
+    lstm_epochs=2,
+    cnn_epochs=1,
+    train_spacing=1.0,
+    eval_spacing=1.0,
 )
 
 
@@ -135,7 +148,14 @@ class Stages:
             run_dir = self.world_dir(name)
             run_dir.mkdir(parents=True, exist_ok=True)
             snapshots = cfg.snapshots and name.startswith("ssl-")
-            scen = ScenarioConfig(seed=seed, duration=cfg.duration, snapshots=snapshots)
+            camera = not name.startswith("proprio-")
+            scen = ScenarioConfig(
+                seed=seed,
+                duration=cfg.duration,
+                snapshots=snapshots,
+                camera=camera,
+                real_time_factor=0.0 if camera else cfg.proprio_real_time_factor,
+            )
             code, summary = collect_run(scen, run_dir, show_progress=False, quiet=True)
             sim = summary.get("sim") or {}
             print(
@@ -158,7 +178,8 @@ class Stages:
 
     # -- 2. LSTM ---------------------------------------------------------------------
     def lstm(self) -> bool:
-        train, held = self.worlds("train"), self.worlds("ssl") + self.worlds("eval")
+        train = self.worlds("train") + self.worlds("proprio")
+        held = self.worlds("ssl") + self.worlds("eval")
         if not train or not held:
             return self.skip("lstm", "needs collected train and held-out worlds")
         d = self.run_dir / "lstm"
@@ -389,6 +410,7 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
         f"Run `{run_dir.name}`, commit `{summary.get('git_commit') or 'unknown'}`"
         f"{' (modified)' if summary.get('git_dirty') else ''}, {summary['wall_time_s']:.0f} s wall. "
         f"Worlds of {cfg['duration']:g} s of sim time each: train {list(cfg['train_seeds'])}, "
+        f"camera-less LSTM training {list(cfg.get('proprio_seeds', []))}, "
         f"self-supervised drive {cfg['ssl_seed']}, evaluation {list(cfg['eval_seeds'])} "
         "(no model trains on an evaluation world). Paper values in parentheses.\n"
     )
@@ -535,6 +557,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="smoke run: 3 worlds of 60 s, 1-2 epochs (minutes)")
     parser.add_argument("--duration", type=float, metavar="S", help=f"sim seconds per world (default {d.duration:g})")
     parser.add_argument("--train-seeds", type=_seeds, metavar="A,B,..", help=f"default {d.train_seeds}")
+    parser.add_argument(
+        "--proprio-seeds", type=_seeds, metavar="A,B,..", help=f"camera-less LSTM worlds (default {d.proprio_seeds})"
+    )
     parser.add_argument("--ssl-seed", type=int, metavar="N", help=f"the self-supervised world (default {d.ssl_seed})")
     parser.add_argument("--eval-seeds", type=_seeds, metavar="A,B,..", help=f"default {d.eval_seeds}")
     parser.add_argument("--jobs", type=int, metavar="N", help=f"collection runs at a time (default {d.jobs})")
@@ -550,6 +575,7 @@ def config_from_args(args: argparse.Namespace) -> PipelineConfig:
     changes = {
         "duration": args.duration,
         "train_seeds": args.train_seeds,
+        "proprio_seeds": args.proprio_seeds,
         "ssl_seed": args.ssl_seed,
         "eval_seeds": args.eval_seeds,
         "jobs": args.jobs,

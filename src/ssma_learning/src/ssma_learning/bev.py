@@ -24,12 +24,18 @@ import numpy as np
 
 @dataclasses.dataclass(frozen=True)
 class BevConfig:
-    """Extent and resolution of the bird's-eye grid (defaults here; learning.yaml overrides)."""
+    """Extent and resolution of the bird's-eye grid (defaults here; the commands override).
+
+    The default covers 6.4 m x 6.4 m in 128 x 128 cells of 5 cm. The camera (320x240,
+    0.95 m above the ground) sees the ground beyond ~9 m at under a pixel per 10 cm, so a
+    longer grid adds smeared cells (and sky, on slopes) more than terrain: measured on the
+    same runs and training, 10.24 m at 8 cm gave the supervised CNN 63.3 % mean recall
+    (full masks), 6.4 m at 5 cm 75.6 %."""
 
     x_min: float = 2.65  #: m ahead of base_link of the nearest row (bumper 0.65 m + 2 m, as the paper)
-    length: float = 10.24  #: m covered forward
-    width: float = 10.24  #: m covered across, centred on base_link's x axis
-    resolution: float = 0.08  #: m per BEV pixel
+    length: float = 6.4  #: m covered forward
+    width: float = 6.4  #: m covered across, centred on base_link's x axis
+    resolution: float = 0.05  #: m per BEV pixel
 
     @property
     def rows(self) -> int:

@@ -1,0 +1,219 @@
+"""Online self-supervised training of the BEV segmenter's head over a frozen feature extractor. ROS-free.
+
+The paper's Fig. 16: the CNN's "retraining layers" learn online from the LSTM's labels
+projected into earlier BEV frames (``label_projection``), over a frozen feature
+extractor. Here:
+
+- The extractor is the MobileNetV2 ``features`` of a segmenter trained by ``ssma
+  train-cnn`` on other worlds (no ImageNet weights are available); it is copied in and
+  frozen, BatchNorm included (eval mode: its statistics do not drift either). The head
+  (``reduce_high``, ``reduce_low``, ``fuse``, ``classifier``) is re-initialised and
+  learns only from the projected labels.
+- Because the extractor is frozen, each BEV frame goes through it once: the replay
+  buffer holds its features (stride 4 and stride 16, float16), not the image, and every
+  SGD step runs the head only — about 20x less CPU than full forward passes. With
+  ``flip`` the features of the mirrored image are cached too (left and right mean
+  nothing for terrain), since flipping features is not the same as flipping the image.
+- The replay buffer is bounded (``buffer_size`` frames, first in first out), and each
+  new labeled frame buys ``steps_per_frame`` Adam steps on random batches from it.
+- Loss: eq. 23, class-weighted cross-entropy over labeled pixels only
+  (``seg_train.segmentation_loss``), with the weights of ``seg_train.class_weights``
+  computed from the label counts of the frames in the buffer.
+- The result is an ordinary ``MobileNetSegmenter`` (all feature blocks frozen): saved
+  atomically by ``seg_train.save_segmenter``, loaded by ``load_segmenter`` and
+  visual_node like a supervised one.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import os
+import pathlib
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ssma_learning.bev import BevConfig
+from ssma_learning.bev_labels import IGNORE
+from ssma_learning.seg_train import save_segmenter, segmentation_loss
+from ssma_learning.segmentation import (
+    CLASS_NAMES,
+    FEATURE_BLOCKS,
+    SKIP_BLOCKS,
+    MobileNetSegmenter,
+    images_to_tensor,
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class SslConfig:
+    """The online trainer's knobs (defaults here only)."""
+
+    buffer_size: int = 500  #: labeled frames kept for replay (oldest dropped first)
+    batch_size: int = 8
+    steps_per_frame: int = 8  #: Adam steps for each new labeled frame (16 and more overfit the drive's world)
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    flip: bool = True  #: also cache (and train on) the mirrored frame
+    half_features: bool = True  #: cache features as float16 (half the memory; logits differ by ~1e-3)
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.buffer_size < 1 or self.batch_size < 1 or self.steps_per_frame < 0 or self.lr <= 0:
+            raise ValueError("buffer_size and batch_size must be >= 1, steps_per_frame >= 0, lr > 0")
+
+
+@dataclasses.dataclass
+class Features:
+    """Frozen-extractor outputs of N images: stride 4 (skip) and stride 16."""
+
+    low: torch.Tensor  #: (N, C_low, H/4, W/4)
+    high: torch.Tensor  #: (N, C_high, H/16, W/16)
+    size: tuple[int, int]  #: (H, W) of the images
+
+    def __len__(self) -> int:
+        return len(self.low)
+
+    def select(self, idx) -> Features:
+        return Features(self.low[idx], self.high[idx], self.size)
+
+
+def weights_from_counts(counts: np.ndarray) -> torch.Tensor:
+    """``seg_train.class_weights`` from per-class pixel counts: inverse frequency, mean 1 over the
+    classes present, 0 for an absent class."""
+    counts = np.asarray(counts, float)
+    present = counts > 0
+    w = np.zeros(len(counts))
+    w[present] = counts[present].sum() / counts[present]
+    if present.any():
+        w[present] /= w[present].mean()
+    return torch.tensor(w, dtype=torch.float32)
+
+
+def head_logits(model: MobileNetSegmenter, feats: Features) -> torch.Tensor:
+    """``model``'s head on cached features: the same layers as ``MobileNetSegmenter.forward``
+    after its feature blocks (tests check that the two agree)."""
+    low, high = feats.low.float(), feats.high.float()
+    high = model.reduce_high(high)
+    high = F.interpolate(high, size=low.shape[-2:], mode="bilinear", align_corners=False)
+    y = model.fuse(torch.cat([high, model.reduce_low(low)], dim=1))
+    y = model.classifier(model.dropout(y))
+    return F.interpolate(y, size=feats.size, mode="bilinear", align_corners=False)
+
+
+@dataclasses.dataclass
+class _Item:
+    feats: Features  #: one frame (N = 1), or the frame and its mirror (N = 2)
+    mask: torch.Tensor  #: (H, W) uint8
+    counts: np.ndarray  #: labeled pixels per class
+
+
+class SelfSupervisedTrainer:
+    """A fresh head over ``extractor``'s frozen feature blocks, trained online on partial masks."""
+
+    def __init__(self, extractor: MobileNetSegmenter, config: SslConfig | None = None):
+        self.config = config or SslConfig()
+        cfg = self.config
+        torch.manual_seed(cfg.seed)
+        seg_cfg = dataclasses.replace(extractor.config, freeze_blocks=FEATURE_BLOCKS, imagenet_weights=None)
+        self.model = MobileNetSegmenter(seg_cfg)  # the head keeps its fresh initialisation
+        self.model.features.load_state_dict(extractor.features.state_dict())
+        self.model.freeze(FEATURE_BLOCKS)
+        self.num_classes = seg_cfg.num_classes
+        self.head_params = [p for p in self.model.parameters() if p.requires_grad]
+        self.opt = torch.optim.Adam(self.head_params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.buffer: collections.deque[_Item] = collections.deque()
+        self.counts = np.zeros(self.num_classes, np.int64)  #: labeled pixels per class in the buffer
+        self.frames_seen = 0
+        self.steps = 0
+        self._owed = 0
+        self._gen = torch.Generator().manual_seed(cfg.seed)
+        self._dtype = torch.float16 if cfg.half_features else torch.float32
+
+    @torch.no_grad()
+    def encode(self, images: np.ndarray, batch_size: int = 32) -> Features:
+        """Frozen features of uint8 RGB images (N, H, W, 3)."""
+        feats = self.model.features.eval()
+        lows, highs = [], []
+        for i in range(0, len(images), batch_size):
+            x = images_to_tensor(images[i : i + batch_size])
+            low = feats[:SKIP_BLOCKS]((x - self.model.mean) / self.model.std)
+            highs.append(feats[SKIP_BLOCKS:](low).to(self._dtype))
+            lows.append(low.to(self._dtype))
+        return Features(torch.cat(lows), torch.cat(highs), tuple(images.shape[1:3]))
+
+    def add(self, image: np.ndarray, mask: np.ndarray) -> bool:
+        """Adds one BEV frame (H, W, 3) uint8 with its partial mask (H, W); False when nothing is labeled."""
+        counts = np.bincount(mask[mask != IGNORE].ravel(), minlength=self.num_classes)[: self.num_classes]
+        if counts.sum() == 0:
+            return False
+        images = np.stack([image, image[:, ::-1]]) if self.config.flip else image[None]
+        self.buffer.append(_Item(self.encode(images), torch.from_numpy(np.ascontiguousarray(mask)), counts))
+        self.counts += counts
+        while len(self.buffer) > self.config.buffer_size:
+            self.counts -= self.buffer.popleft().counts
+        self.frames_seen += 1
+        self._owed += self.config.steps_per_frame
+        return True
+
+    def class_weights(self) -> torch.Tensor:
+        return weights_from_counts(self.counts)
+
+    def _batch(self) -> tuple[Features, torch.Tensor]:
+        n = len(self.buffer)
+        idx = torch.randint(n, (min(self.config.batch_size, n),), generator=self._gen).tolist()
+        # The newest frame is always in the batch: what was just learned about is trained on at once.
+        idx[0] = n - 1
+        lows, highs, masks = [], [], []
+        for i in idx:
+            item = self.buffer[i]
+            mirrored = len(item.feats) == 2 and bool(torch.rand(1, generator=self._gen) < 0.5)
+            lows.append(item.feats.low[int(mirrored)])
+            highs.append(item.feats.high[int(mirrored)])
+            masks.append(item.mask.flip(-1) if mirrored else item.mask)
+        size = self.buffer[0].feats.size
+        return Features(torch.stack(lows), torch.stack(highs), size), torch.stack(masks).long()
+
+    def loss(self, feats: Features, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+        """Eq. 23 of the head's logits on ``feats`` against ``target`` (N, H, W); IGNORE adds nothing."""
+        return segmentation_loss(head_logits(self.model, feats), target, weights)
+
+    def step(self) -> float | None:
+        """The Adam steps owed for the frames added since the last call; their mean loss (None if none)."""
+        if not self.buffer or self._owed == 0:
+            return None
+        weights = self.class_weights()
+        self.model.train()  # the frozen blocks stay in eval mode (MobileNetSegmenter.train)
+        losses = []
+        for _ in range(self._owed):
+            feats, target = self._batch()
+            loss = self.loss(feats, target, weights)
+            self.opt.zero_grad()
+            loss.backward()
+            self.opt.step()
+            losses.append(loss.item())
+            self.steps += 1
+        self._owed = 0
+        self.model.eval()
+        return float(np.mean(losses))
+
+    @torch.no_grad()
+    def predict_features(self, feats: Features, batch_size: int = 32) -> np.ndarray:
+        """Class ids (N, H, W) uint8 of cached features, with the current head."""
+        self.model.eval()
+        out = [
+            head_logits(self.model, feats.select(slice(i, i + batch_size))).argmax(1).to(torch.uint8).numpy()
+            for i in range(0, len(feats), batch_size)
+        ]
+        return np.concatenate(out) if out else np.zeros((0, *feats.size), np.uint8)
+
+    def predict(self, images: np.ndarray) -> np.ndarray:
+        """Class ids (N, H, W) uint8 of uint8 RGB images (N, H, W, 3), with the current head."""
+        return self.predict_features(self.encode(images))
+
+    def save(self, path: str | os.PathLike, bev: BevConfig, meta: dict | None = None) -> pathlib.Path:
+        """The current segmenter (extractor + head) as a train-cnn checkpoint, written atomically."""
+        info = {"self_supervised": True, "frames": self.frames_seen, "steps": self.steps, **(meta or {})}
+        return save_segmenter(path, self.model, bev, CLASS_NAMES[: self.num_classes], meta=info)

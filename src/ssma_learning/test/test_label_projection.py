@@ -1,0 +1,221 @@
+"""Label projection: estimates painted into earlier BEV frames land on the cells driven over."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ssma_learning.bev import BevConfig
+from ssma_learning.bev_labels import IGNORE
+from ssma_learning.label_projection import (
+    FrameLabeler,
+    PoseHistory,
+    ProjectionConfig,
+    footprint_cells,
+    mask_from_votes,
+)
+
+BORDER = 6.0  # m ahead of the start: low (0) before, high (2) after
+WINDOW = 1.0  # s, the LSTM's window
+RATE = 10.0  # Hz of estimates
+HALF_WIDTH = 0.77 / 2
+
+
+def drive(speed, duration, start=(0.0, 0.0, 0.0), lateral=0.0, rate_pose=50.0):
+    """Poses of a straight drive from ``start`` along its heading, ``lateral`` m to its left."""
+    t = np.arange(0.0, duration + 1e-9, 1.0 / rate_pose)
+    x0, y0, yaw = start
+    c, s = math.cos(yaw), math.sin(yaw)
+    d = speed * t
+    return t, x0 + c * d - s * lateral, y0 + s * d + c * lateral, np.full_like(t, yaw)
+
+
+def replay(speed, duration, start=(0.0, 0.0, 0.0), lateral=0.0, frame_times=(0.0,), frame_pose=None, config=None):
+    """Feeds a drive over the border into a FrameLabeler; the simulated LSTM labels a window with
+    the class under the vehicle at the window's middle. Returns (retired frames, labeler)."""
+    poses = PoseHistory()
+    labeler = FrameLabeler(BevConfig(), poses, config or ProjectionConfig())
+    t, x, y, yaw = drive(speed, duration, start, lateral)
+    out, frames = [], list(frame_times)
+    next_estimate = WINDOW
+    for k in range(len(t)):
+        poses.add(t[k], x[k], y[k], yaw[k])
+        while frames and frames[0] <= t[k]:
+            out += labeler.add_frame(frames.pop(0), pose=frame_pose)
+        if t[k] >= next_estimate - 1e-9:
+            mid = t[k] - 0.5 * WINDOW
+            label = 0 if speed * mid < BORDER else 2
+            out += labeler.add_estimate(t[k] - WINDOW, t[k], label, np.eye(3)[label])
+            next_estimate += 1.0 / RATE
+    return out + labeler.flush(), labeler
+
+
+def row_x(cfg):
+    return cfg.x_max - (np.arange(cfg.rows) + 0.5) * cfg.resolution
+
+
+def col_y(cfg):
+    return cfg.y_max - (np.arange(cfg.cols) + 0.5) * cfg.resolution
+
+
+@pytest.mark.parametrize("speed", [0.5, 1.0, 1.5, 2.0])
+def test_straight_drive_puts_the_border_on_its_row_at_any_speed(speed):
+    """Within a pixel, or the spacing of the estimates: at 10 Hz they are speed / 10 m apart, and
+    the border can be no sharper than half of that (plus half a cell for the cell centres)."""
+    cfg = BevConfig()
+    duration = (cfg.x_max + 1.0) / speed + WINDOW
+    out, _ = replay(speed, duration)
+    assert len(out) == 1 and out[0].reason == "left"
+    mask = out[0].mask
+    xs, ys = row_x(cfg), col_y(cfg)
+    centre = np.abs(ys) < HALF_WIDTH - cfg.resolution
+    tol = max(cfg.resolution, 0.5 * (speed / RATE + cfg.resolution)) + 1e-9
+    # Every row of the view is driven over; rows farther than tol from the border carry its side's class.
+    lo_rows = xs < BORDER - tol
+    hi_rows = xs > BORDER + tol
+    assert np.all(mask[np.ix_(lo_rows, centre)] == 0)
+    assert np.all(mask[np.ix_(hi_rows, centre)] == 2)
+    border_rows = ~lo_rows & ~hi_rows
+    assert set(np.unique(mask[np.ix_(border_rows, centre)])) <= {0, 2, IGNORE}
+    # Beside the track nothing is labeled.
+    off = np.abs(ys) > HALF_WIDTH + cfg.resolution
+    assert np.all(mask[:, off] == IGNORE)
+    assert (mask != IGNORE).sum() == pytest.approx(cfg.rows * (0.77 / cfg.resolution), rel=0.12)
+
+
+def test_turned_and_offset_frame_labels_the_columns_driven_over():
+    """Frame at an arbitrary map pose; the vehicle drives parallel to its heading, 1.5 m to its left."""
+    cfg = BevConfig()
+    start = (3.0, -7.0, 2.3)
+    out, _ = replay(1.0, cfg.x_max + 2.0, start=start, lateral=1.5, frame_pose=start)
+    mask = out[0].mask
+    ys = col_y(cfg)
+    labeled_cols = np.flatnonzero((mask != IGNORE).any(axis=0))
+    # Column 0 is the leftmost (+y): the track is left of centre, at small column indices.
+    assert ys[labeled_cols].min() == pytest.approx(1.5 - HALF_WIDTH, abs=cfg.resolution)
+    assert ys[labeled_cols].max() == pytest.approx(1.5 + HALF_WIDTH, abs=cfg.resolution)
+    xs = row_x(cfg)
+    assert np.all(mask[xs < BORDER - cfg.resolution][:, labeled_cols[1:-1]] == 0)
+    assert np.all(mask[xs > BORDER + cfg.resolution][:, labeled_cols[1:-1]] == 2)
+
+
+def test_stopped_vehicle_labels_nothing_ahead():
+    poses = PoseHistory()
+    labeler = FrameLabeler(BevConfig(), poses)
+    for k in range(501):  # 10 s standing at the origin
+        t = k * 0.02
+        poses.add(t, 0.0, 0.0, 0.0)
+        if k % 10 == 0:
+            labeler.add_frame(t)
+        if t >= WINDOW and k % 5 == 0:
+            assert labeler.add_estimate(t - WINDOW, t, 0, np.eye(3)[0]) == []
+    assert all(f.votes.sum() == 0 for f in labeler.pending)
+    assert labeler.flush() == []
+    assert labeler.stats["unlabeled"] == labeler.stats["frames"] == 51
+
+
+def test_invalid_cells_stay_unlabeled():
+    cfg = BevConfig()
+    valid = np.ones((cfg.rows, cfg.cols), bool)
+    valid[: cfg.rows // 2] = False  # far half outside the camera's view
+    poses = PoseHistory()
+    labeler = FrameLabeler(cfg, poses)
+    t, x, y, yaw = drive(1.0, cfg.x_max + 2.0)
+    poses.add(t[0], x[0], y[0], yaw[0])
+    retired = labeler.add_frame(0.0, valid=valid)
+    for k in range(1, len(t)):
+        poses.add(t[k], x[k], y[k], yaw[k])
+        if k % 5 == 0 and t[k] >= WINDOW:
+            retired += labeler.add_estimate(t[k] - WINDOW, t[k], 1)
+    (frame,) = retired + labeler.flush()
+    assert np.all(frame.mask[~valid] == IGNORE)
+    assert (frame.mask[valid] == 1).sum() > 0.9 * (cfg.rows // 2) * (0.77 / cfg.resolution)
+
+
+def test_conflicting_votes_majority_or_nothing():
+    votes = np.array([[[3, 0, 1], [2, 0, 2]], [[0, 0, 0], [0, 5, 4]]], np.uint16)
+    assert mask_from_votes(votes, 0.5).tolist() == [[0, IGNORE], [IGNORE, 1]]
+    assert mask_from_votes(votes, 0.6).tolist() == [[0, IGNORE], [IGNORE, IGNORE]]  # 5/9 is not > 0.6
+    assert mask_from_votes(votes, 0.0).tolist() == [[0, IGNORE], [IGNORE, 1]]  # a tie never labels
+
+
+def test_two_estimates_that_disagree_leave_a_tie_unlabeled_until_a_third_decides():
+    cfg = BevConfig()
+    poses = PoseHistory()
+    labeler = FrameLabeler(cfg, poses)
+    poses.add(0.0, 0.0, 0.0, 0.0)
+    labeler.add_frame(0.0)
+    poses.add(5.0, 5.0, 0.0, 0.0)
+    poses.add(6.0, 6.0, 0.0, 0.0)
+    labeler.add_estimate(5.0, 5.0, 0)  # a single pose: the footprint centred 5 m ahead
+    labeler.add_estimate(5.0, 5.0, 2)
+    frame = labeler.pending[0]
+    r, c = (int(round(v)) for v in cfg.cell_of(5.0, 0.0))
+    assert mask_from_votes(frame.votes, 0.5)[r, c] == IGNORE
+    labeler.add_estimate(5.0, 5.0, 2)
+    assert mask_from_votes(frame.votes, 0.5)[r, c] == 2
+    assert frame.votes[r, c].tolist() == [1, 0, 2]
+
+
+def test_frame_never_reached_retires_after_max_delay():
+    cfg = ProjectionConfig(max_delay=5.0)
+    poses = PoseHistory()
+    labeler = FrameLabeler(BevConfig(), poses, cfg)
+    poses.add(0.0, 0.0, 0.0, 0.0)
+    labeler.add_frame(0.0)
+    retired = []
+    for k in range(1, 81):  # drives backwards, away from the view
+        t = k * 0.1
+        poses.add(t, -0.5 * t, 0.0, 0.0)
+        if t >= WINDOW:
+            retired += labeler.add_estimate(t - WINDOW, t, 0)
+    assert retired == [] and not labeler.pending and labeler.stats["unlabeled"] == 1
+
+
+def test_frames_taken_after_the_window_are_not_painted():
+    poses = PoseHistory()
+    labeler = FrameLabeler(BevConfig(), poses)
+    for k in range(0, 101):
+        poses.add(k * 0.1, k * 0.1, 0.0, 0.0)
+    labeler.add_frame(9.0)
+    labeler.add_estimate(4.0, 5.0, 0)
+    assert labeler.pending[0].votes.sum() == 0
+
+
+def test_footprint_cells_cover_the_rectangle():
+    cfg = BevConfig()
+    x0 = 5.0
+    box, covered = footprint_cells(cfg, np.array([[x0, 0.0, 0.0]]), 1.30, 0.77)
+    assert covered.sum() == pytest.approx((1.30 / cfg.resolution) * (0.77 / cfg.resolution), rel=0.15)
+    rows = np.arange(cfg.rows)[box[0]][covered.any(axis=1)]
+    xs = cfg.x_max - (rows + 0.5) * cfg.resolution
+    assert xs.min() >= x0 - 0.65 and xs.max() <= x0 + 0.65
+    # Turned by 90 degrees it spans 1.30 m across instead.
+    _, turned = footprint_cells(cfg, np.array([[x0, 0.0, math.pi / 2]]), 1.30, 0.77)
+    assert turned.any(axis=0).sum() == pytest.approx(1.30 / cfg.resolution, abs=1)
+    assert footprint_cells(cfg, np.array([[0.0, 0.0, 0.0]]), 1.30, 0.77) is None  # under the vehicle: off the grid
+
+
+def test_pose_history_interpolates_wraps_and_stays_bounded():
+    h = PoseHistory(horizon=1.0)
+    h.add(0.0, 0.0, 0.0, math.pi - 0.1)
+    h.add(1.0, 2.0, 0.0, -math.pi + 0.1)  # across +-pi: the short way round
+    x, y, yaw = h.at(0.5)
+    assert (x, y) == pytest.approx((1.0, 0.0))
+    assert math.cos(yaw) == pytest.approx(-1.0)
+    assert h.at(1.5) is None and h.at(-0.1) is None
+    for k in range(2, 300):
+        h.add(k * 0.01 + 1.0, 2.0, 0.0, 0.0)
+    assert h.t_last - h.t_first <= 1.0 + 0.011
+    assert not h.add(h.t_last, 2.0, 0.0, 0.0)  # repeated stamp
+    h.add(0.5, 0.0, 0.0, 0.0)  # time went back: a new stream
+    assert len(h) == 1 and h.resets == 1
+    h.add(0.52, 0.03, 0.0, 0.0)
+    h.add(0.54, 40.0, 0.0, 0.0)  # teleported: no path across the jump
+    assert len(h) == 1 and h.resets == 2 and h.at(0.53) is None
+    dense = PoseHistory()
+    dense.add(0.0, 0.0, 0.0, 0.0)
+    dense.add(1.0, 1.0, 0.0, 0.0)
+    path = dense.between(0.25, 1.0, 0.04)
+    assert path[0, 0] == pytest.approx(0.25) and path[-1, 0] == pytest.approx(1.0)
+    assert np.diff(path[:, 0]).max() <= 0.04 + 1e-9
