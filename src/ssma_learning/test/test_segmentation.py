@@ -16,6 +16,8 @@ from ssma_learning.seg_train import (
     SegTrainConfig,
     class_weights,
     confusion,
+    evaluate,
+    evaluate_masks,
     load_segmenter,
     metrics_of,
     predict,
@@ -212,3 +214,28 @@ def test_train_cnn_command_writes_every_output(tmp_path):
     assert len(metrics["history"]["val_loss"]["full"]) == 1
     assert {p.name for p in out.iterdir()} >= {"checkpoint.pt", "loss.png", "confusion.md", "overlay_00.png"}
     assert load_segmenter(out / "checkpoint.pt").bev == BevConfig(resolution=0.32)
+
+
+def test_several_mask_sets_are_scored_as_one_at_a_time():
+    images, masks = two_textures(6, seed=3)
+    other = masks.copy()
+    other[:, :, :20] = IGNORE  # a weak-like set: part unlabeled
+    torch.manual_seed(0)
+    model = MobileNetSegmenter(SegmentationConfig(width_mult=0.35))
+    weights = torch.ones(3)
+    both = evaluate_masks(model, images, {"full": masks, "weak": other}, weights, batch_size=4)
+    for name, m in (("full", masks), ("weak", other)):
+        loss, cm = evaluate(model, images, m, weights, batch_size=4)
+        assert both[name][0] == pytest.approx(loss, rel=1e-6)
+        assert np.array_equal(both[name][1], cm)
+    assert both["weak"][1].sum() < both["full"][1].sum()
+
+
+def test_the_loss_curve_uses_a_subset_but_every_set():
+    images, masks = two_textures(10, seed=4)
+    torch.manual_seed(0)
+    model = MobileNetSegmenter(SegmentationConfig(width_mult=0.35))
+    cfg = SegTrainConfig(epochs=1, batch_size=5, progress=False, val_curve_images=3)
+    history = train_segmenter(model, images, masks, cfg, {"full": (images, masks), "weak": (images, masks)})
+    assert set(history["val_loss"]) == {"full", "weak"} and len(history["val_loss"]["full"]) == 1
+    assert history["val_loss"]["full"] == history["val_loss"]["weak"]  # same images and masks

@@ -61,7 +61,7 @@ class PipelineConfig:
     jobs: int = 2  #: collection runs at a time
     snapshots: bool = True  #: rviz snapshots of the ssl world's drive
     threads: int = 2  #: torch threads of the training stages
-    lstm_epochs: int = 30
+    lstm_epochs: int = 15  #: the held-out loss stops falling after ~5 epochs (30 measured)
     cnn_epochs: int = 8
     train_spacing: float = 0.5  #: m driven between training BEV frames
     eval_spacing: float = 0.25  #: m driven between validation BEV frames
@@ -166,11 +166,22 @@ class Stages:
             return name, code, summary
 
         results = {}
-        # The ssl world (with rviz snapshots, throttled) first: it is the longest.
-        order = sorted(worlds, key=lambda w: not w[0].startswith("ssl-"))
-        with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, cfg.jobs)) as pool:
-            for name, code, summary in pool.map(lambda w: one(*w), order):
+        # Camera worlds render on a core each: ``jobs`` at a time, the ssl world (rviz
+        # snapshots, throttled: the longest) first. Camera-less worlds are throttled and
+        # light: they run beside them, ``jobs`` at a time too.
+        camera = sorted(
+            (w for w in worlds if not w[0].startswith("proprio-")), key=lambda w: not w[0].startswith("ssl-")
+        )
+        light = [w for w in worlds if w[0].startswith("proprio-")]
+        with (
+            concurrent.futures.ThreadPoolExecutor(max_workers=max(1, cfg.jobs)) as heavy_pool,
+            concurrent.futures.ThreadPoolExecutor(max_workers=max(1, cfg.jobs)) as light_pool,
+        ):
+            futures = [heavy_pool.submit(one, *w) for w in camera] + [light_pool.submit(one, *w) for w in light]
+            for future in futures:
+                name, code, summary = future.result()
                 results[name] = {"exit": code, "sim": summary.get("sim"), "seed": summary.get("seed")}
+        results = {name: results[name] for name, _ in worlds if name in results}
         failed = [n for n, r in results.items() if r["exit"] != 0]
         status = "ok" if not failed else "failed"
         self._record("collect", status, started, **({"failed_worlds": failed} if failed else {}))

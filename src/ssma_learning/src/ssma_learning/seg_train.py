@@ -42,6 +42,9 @@ class SegTrainConfig:
     flip: bool = True  #: horizontal flip of image and mask (left/right has no meaning for terrain)
     brightness: float = 0.1  #: +- fraction of multiplicative brightness jitter (lighting of the sim varies)
     progress: bool = True
+    #: per-epoch validation losses (the loss curve) on at most this many evenly spaced
+    #: images of each set; the final metrics always use every image. 0: all
+    val_curve_images: int = 256
 
 
 class SegCheckpointError(RuntimeError):
@@ -120,6 +123,42 @@ def evaluate(
     return (float(np.mean(losses)) if losses else float("nan")), cm
 
 
+def evaluate_masks(
+    model: MobileNetSegmenter,
+    images: np.ndarray,
+    masks: dict[str, np.ndarray],
+    weights: torch.Tensor,
+    batch_size: int = 16,
+) -> dict[str, tuple[float, np.ndarray]]:
+    """``evaluate`` of several mask sets of the same images with one forward pass per batch."""
+    model.eval()
+    losses = {k: [] for k in masks}
+    cms = {k: np.zeros((3, 3), np.int64) for k in masks}
+    with torch.no_grad():
+        for i in range(0, len(images), batch_size):
+            logits = model(images_to_tensor(images[i : i + batch_size]))
+            pred = logits.argmax(1).numpy()
+            for k, m in masks.items():
+                losses[k].append(float(segmentation_loss(logits, torch.from_numpy(m[i : i + batch_size]), weights)))
+                cms[k] += confusion(pred, m[i : i + batch_size])
+    return {k: ((float(np.mean(losses[k])) if losses[k] else float("nan")), cms[k]) for k in masks}
+
+
+def _val_groups(val: dict[str, tuple[np.ndarray, np.ndarray]], limit: int) -> list[tuple[np.ndarray, dict]]:
+    """Validation sets grouped by their image array (full and weak masks share images),
+    each cut to at most ``limit`` evenly spaced images (0: all)."""
+    groups: dict[int, tuple[np.ndarray, dict]] = {}
+    for name, (images, masks) in val.items():
+        groups.setdefault(id(images), (images, {}))[1][name] = masks
+    out = []
+    for images, masks in groups.values():
+        pick = slice(None)
+        if limit and len(images) > limit:
+            pick = np.linspace(0, len(images) - 1, limit).astype(int)
+        out.append((images[pick], {k: m[pick] for k, m in masks.items()}))
+    return out
+
+
 def _augment(x: torch.Tensor, y: torch.Tensor, cfg: SegTrainConfig, gen: torch.Generator):
     if cfg.flip:
         flip = torch.rand(len(x), generator=gen) < 0.5
@@ -138,13 +177,15 @@ def train_segmenter(
     val: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> dict:
     """Trains ``model`` in place on (N, H, W, 3) uint8 images with (N, H, W) masks. ``val``: name ->
-    (images, masks) evaluated after every epoch. Returns the history (losses per epoch)."""
+    (images, masks) evaluated after every epoch (on ``cfg.val_curve_images`` of them).
+    Returns the history (losses per epoch)."""
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     weights = class_weights(masks)
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     history = {"train_loss": [], "val_loss": {k: [] for k in (val or {})}, "class_weights": weights.tolist()}
+    curve_sets = _val_groups(val or {}, cfg.val_curve_images)
     bar = tqdm(range(cfg.epochs), desc="train-cnn", unit="epoch", file=sys.stderr, disable=not cfg.progress)
     for _ in bar:
         model.train()
@@ -160,9 +201,10 @@ def train_segmenter(
             total, n = total + loss.item() * len(idx), n + len(idx)
         history["train_loss"].append(total / max(n, 1))
         postfix = {"train": f"{history['train_loss'][-1]:.3f}"}
-        for name, (vi, vm) in (val or {}).items():
-            history["val_loss"][name].append(evaluate(model, vi, vm, weights)[0])
-            postfix[name] = f"{history['val_loss'][name][-1]:.3f}"
+        for vi, masks_by_name in curve_sets:
+            for name, (loss, _) in evaluate_masks(model, vi, masks_by_name, weights).items():
+                history["val_loss"][name].append(loss)
+                postfix[name] = f"{loss:.3f}"
         bar.set_postfix(postfix)
     model.eval()
     return history

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ssma_learning.seg_train import (
         SegTrainConfig,
-        evaluate,
+        evaluate_masks,
         overlay,
         predict,
         save_segmenter,
@@ -106,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
     )
     history = train_segmenter(model, train["images"], train[args.labels], cfg, val_sets)
     weights = torch.tensor(history["class_weights"])
-    cms = {name: evaluate(model, imgs, masks, weights)[1] for name, (imgs, masks) in val_sets.items()}
+    scored = evaluate_masks(model, val["images"], {name: m for name, (_, m) in val_sets.items()}, weights)
+    cms = {name: cm for name, (_, cm) in scored.items()}
     pick = np.linspace(0, len(val["images"]) - 1, min(args.overlays, len(val["images"]))).astype(int)
     preds = predict(model, val["images"][pick])
     overlays = [overlay(val["images"][i], p, val["valid"][i]) for i, p in zip(pick, preds, strict=True)]
