@@ -79,6 +79,8 @@ def test_results_are_gathered_from_the_stage_outputs(tmp_path):
     assert out["table2"]["full"]["cnn"]["mean"] == 80.0 and out["table2"]["full"]["combined"]["mean"] == 94.0
     assert out["table2"]["weak"]["lstm"] is None and out["table2"]["weak"]["combined"] is None
     assert out["ssl"] == {"minutes_to_90pct": 3.5}
+    write(tmp_path / "ssl/metrics.json", {"minutes_to_90pct": {"weak": 2.0, "full": 3.0}})
+    assert collect_results(tmp_path)["ssl"]["minutes_to_90pct"] == 2.0
     assert out["table3"]["combined"] == {"mean": 0.04}
     assert collect_results(tmp_path / "nothing") == {}
 

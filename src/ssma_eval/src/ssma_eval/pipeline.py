@@ -62,7 +62,7 @@ class PipelineConfig:
     snapshots: bool = True  #: rviz snapshots of the ssl world's drive
     threads: int = 2  #: torch threads of the training stages
     lstm_epochs: int = 15  #: the held-out loss stops falling after ~5 epochs (30 measured)
-    cnn_epochs: int = 8
+    cnn_epochs: int = 12
     train_spacing: float = 0.5  #: m driven between training BEV frames
     eval_spacing: float = 0.25  #: m driven between validation BEV frames
     seed: int = 0  #: seed of the learning stages
@@ -365,7 +365,11 @@ def collect_results(run_dir: pathlib.Path) -> dict:
     if any(v for row in table2.values() for v in row.values()):
         out["table2"] = table2
     if ssl:
-        out["ssl"] = {"minutes_to_90pct": ssl.get("minutes_to_90pct")}
+        minutes = ssl.get("minutes_to_90pct")
+        if isinstance(minutes, dict):  # per mask set: the weak masks' (the paper's headline)
+            out["ssl"] = {"minutes_to_90pct": minutes.get("weak"), "minutes_to_90pct_by_masks": minutes}
+        else:
+            out["ssl"] = {"minutes_to_90pct": minutes}
     table3 = _read_json(run_dir / "map" / "table3.json")
     if table3:
         out["table3"] = {k: table3.get(k) for k in ("cnn", "lstm", "combined")}
