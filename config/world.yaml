@@ -4,8 +4,7 @@ seed: 1
 size_x: 100.0              # m
 size_y: 100.0              # m
 resolution: 0.25           # m, heightfield and ground-truth grid
-hill_amplitude: 1.0        # m; 2.5 m made slopes up to the motor's 21 deg limit everywhere:
-                           # any terrain then drove at full accelerator (labeled medium/low)
+hill_amplitude: 2.5        # m
 hill_wavelength: 40.0      # m
 steep_mounds: 5            # mounds with flanks too steep to climb
 mound_height: 3.5          # m

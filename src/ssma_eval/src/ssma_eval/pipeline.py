@@ -62,7 +62,7 @@ class PipelineConfig:
     snapshots: bool = True  #: rviz snapshots of the ssl world's drive
     threads: int = 2  #: torch threads of the training stages
     lstm_epochs: int = 15  #: the held-out loss stops falling after ~5 epochs (30 measured)
-    cnn_epochs: int = 12
+    cnn_epochs: int = 8
     train_spacing: float = 0.5  #: m driven between training BEV frames
     eval_spacing: float = 0.25  #: m driven between validation BEV frames
     seed: int = 0  #: seed of the learning stages
