@@ -8,5 +8,5 @@ catkin_package()
 # The tests in test/ are pytest suites (ROS-free), run by pytest directly rather than
 # through catkin.
 
-catkin_install_python(PROGRAMS nodes/proprio_node.py nodes/visual_node.py
+catkin_install_python(PROGRAMS nodes/proprio_node.py nodes/visual_node.py nodes/ssl_node.py
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
