@@ -250,8 +250,19 @@ def git_state(root: pathlib.Path) -> dict:
     return {"git_commit": commit, "git_dirty": None if status is None else bool(status)}
 
 
+#: rosbag builds message classes from the bag's definitions with genpy, whose generated
+#: code shares module state: two threads reading bags at once can break it ("name
+#: '_get_struct_4f' is not defined", seen with parallel collection runs).
+_BAG_READ_LOCK = threading.Lock()
+
+
 def summarize_run(root: pathlib.Path, run_dir: pathlib.Path) -> tuple[dict | None, str | None]:
-    """The bag summary of a finished run, or None and why not."""
+    """The bag summary of a finished run, or None and why not (one bag at a time per process)."""
+    with _BAG_READ_LOCK:
+        return _summarize_run(root, run_dir)
+
+
+def _summarize_run(root: pathlib.Path, run_dir: pathlib.Path) -> tuple[dict | None, str | None]:
     bag = run_dir / "collect.bag"
     active = run_dir / "collect.bag.active"
     stats = run_dir / "sim_stats.json"
