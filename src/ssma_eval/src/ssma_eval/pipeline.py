@@ -412,6 +412,12 @@ def table2_markdown(table2: dict) -> str:
     return head + "\n".join(lines) + "\n"
 
 
+def _snapshot_order(path: pathlib.Path) -> tuple:
+    """snapshot_20s.png before snapshot_150s.png: by the number in the name."""
+    digits = "".join(c if c.isdigit() else " " for c in path.stem).split()
+    return (int(digits[-1]) if digits else 0, path.name)
+
+
 def _rel(run_dir: pathlib.Path, path: pathlib.Path) -> str:
     return os.path.relpath(path, run_dir)
 
@@ -453,7 +459,8 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
     if table1.is_file():
         r.append(
             "Windows of the self-supervised and evaluation worlds, labeled by the Go/No-Go labeler "
-            "(eq. 1-5), classified by the LSTM trained on the train worlds; rows the labeler's class, "
+            "(eq. 1-5), classified by the LSTM trained on the train and camera-less worlds; rows the "
+            "labeler's class, "
             "values percent of the row. Paper: mean recall 86.74 %.\n"
         )
         r.append(table1.read_text().strip() + "\n")
@@ -499,7 +506,7 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
             r.append(f"![maps against the ground truth]({_rel(run_dir, image)})\n")
     else:
         r.append("Not produced (see the map stage).\n")
-    snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"))
+    snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"), key=_snapshot_order)
     if snaps:
         r.append("## rviz snapshots of the self-supervised drive\n")
         r.append(" ".join(f"![rviz]({_rel(run_dir, p)})" for p in snaps) + "\n")
@@ -542,7 +549,7 @@ def run_pipeline(config: PipelineConfig, results: pathlib.Path | None = None) ->
         "stages": stages.status,
         "wall_time_s": round(time.monotonic() - started, 1),
     }
-    snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"))
+    snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"), key=_snapshot_order)
     summary["snapshots"] = [_rel(run_dir, p) for p in snaps]
     tmp = run_dir / ".summary.json.tmp"
     tmp.write_text(json.dumps(summary, indent=2) + "\n")
