@@ -63,7 +63,9 @@ class PipelineConfig:
     threads: int = 2  #: torch threads of the training stages
     lstm_epochs: int = 15  #: the held-out loss stops falling after ~5 epochs (30 measured)
     cnn_epochs: int = 8
-    train_spacing: float = 0.5  #: m driven between training BEV frames
+    #: m driven between training BEV frames; 0.25 against 0.5 on the same drives: 80.6 against
+    #: 76.0 % mean recall of the supervised CNN on the full masks (scenario run 4's data)
+    train_spacing: float = 0.25
     eval_spacing: float = 0.25  #: m driven between validation BEV frames
     seed: int = 0  #: seed of the learning stages
 
