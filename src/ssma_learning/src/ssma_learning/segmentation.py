@@ -115,14 +115,18 @@ class MobileNetSegmenter(nn.Module):
         return self
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        size = x.shape[-2:]
         x = (x - self.mean) / self.std
         low = self.features[:SKIP_BLOCKS](x)
-        high = self.reduce_high(self.features[SKIP_BLOCKS:](low))
-        high = F.interpolate(high, size=low.shape[-2:], mode="bilinear", align_corners=False)
+        return self.head(low, self.features[SKIP_BLOCKS:](low), x.shape[-2:])
+
+    def head(self, low: torch.Tensor, high: torch.Tensor, size) -> torch.Tensor:
+        """Logits at ``size`` (H, W) from the feature blocks' outputs: ``low`` after the first
+        SKIP_BLOCKS (stride 4), ``high`` after all of them (stride 16). The self-supervised
+        trainer runs it alone on cached features of the frozen blocks."""
+        high = F.interpolate(self.reduce_high(high), size=low.shape[-2:], mode="bilinear", align_corners=False)
         y = self.fuse(torch.cat([high, self.reduce_low(low)], dim=1))
         y = self.classifier(self.dropout(y))
-        return F.interpolate(y, size=size, mode="bilinear", align_corners=False)
+        return F.interpolate(y, size=tuple(size), mode="bilinear", align_corners=False)
 
     def predict_proba(self, images: np.ndarray) -> np.ndarray:
         """Softmax probabilities (N, H, W, C) float32 of uint8 RGB images (N, H, W, 3) or one (H, W, 3)."""

@@ -33,7 +33,6 @@ import pathlib
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
@@ -93,14 +92,8 @@ def weights_from_counts(counts: np.ndarray) -> torch.Tensor:
 
 
 def head_logits(model: MobileNetSegmenter, feats: Features) -> torch.Tensor:
-    """``model``'s head on cached features: the same layers as ``MobileNetSegmenter.forward``
-    after its feature blocks (tests check that the two agree)."""
-    low, high = feats.low.float(), feats.high.float()
-    high = model.reduce_high(high)
-    high = F.interpolate(high, size=low.shape[-2:], mode="bilinear", align_corners=False)
-    y = model.fuse(torch.cat([high, model.reduce_low(low)], dim=1))
-    y = model.classifier(model.dropout(y))
-    return F.interpolate(y, size=feats.size, mode="bilinear", align_corners=False)
+    """``model``'s head (``MobileNetSegmenter.head``) on cached features."""
+    return model.head(feats.low.float(), feats.high.float(), feats.size)
 
 
 @dataclasses.dataclass
