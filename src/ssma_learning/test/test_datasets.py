@@ -115,6 +115,27 @@ def test_window_features_of_any_start_match_the_builder():
     assert x.dtype == np.float32 and x.shape == (2, 100, 9)
 
 
+def test_context_prepends_history_and_keeps_the_labels():
+    arrays = sim_arrays()
+    plain = build_sim_windows(arrays, GoNoGoLabeler(), SimFeatureConfig(), rate=100.0)
+    ctx = build_sim_windows(arrays, GoNoGoLabeler(), SimFeatureConfig(context=1.0), rate=100.0)
+    assert ctx.features.shape[1] == 200
+    # Windows without a second of history before them are left out; the others keep
+    # their label, and their last 100 rows are the plain window.
+    keep = plain.start >= arrays.t_imu[0] + 1.0 - 0.005
+    np.testing.assert_array_equal(ctx.start, plain.start[keep])
+    np.testing.assert_array_equal(ctx.mobility, plain.mobility[keep])
+    np.testing.assert_allclose(ctx.features[:, 100:], plain.features[keep])
+    # Their first 100 rows are the window one w (1 s) earlier, where the builder has it.
+    earlier = {round(t, 3): k for k, t in enumerate(plain.start)}
+    pairs = [(k, earlier[round(t - 1.0, 3)]) for k, t in enumerate(ctx.start) if round(t - 1.0, 3) in earlier]
+    assert pairs
+    for k, j in pairs:
+        np.testing.assert_allclose(ctx.features[k, :100], plain.features[j], atol=1e-5)
+    with pytest.raises(ValueError, match="context"):
+        SimFeatureConfig(context=-1.0)
+
+
 def test_wheel_surface_speed():
     assert wheel_surface_speed(np.array([[60.0, 60.0, -60.0, 60.0]]), 0.5)[0] == pytest.approx(np.pi)
 

@@ -221,13 +221,18 @@ def test_several_mask_sets_are_scored_as_one_at_a_time():
     other = masks.copy()
     other[:, :, :20] = IGNORE  # a weak-like set: part unlabeled
     torch.manual_seed(0)
-    model = MobileNetSegmenter(SegmentationConfig(width_mult=0.35))
+    model = MobileNetSegmenter(SegmentationConfig(width_mult=0.35)).eval()
     weights = torch.ones(3)
     both = evaluate_masks(model, images, {"full": masks, "weak": other}, weights, batch_size=4)
+    with torch.no_grad():  # the same scores computed directly, batch by batch
+        logits = [model(images_to_tensor(images[i : i + 4])) for i in (0, 4)]
     for name, m in (("full", masks), ("weak", other)):
-        loss, cm = evaluate(model, images, m, weights, batch_size=4)
-        assert both[name][0] == pytest.approx(loss, rel=1e-6)
+        batches = list(zip(logits, (0, 4), strict=True))
+        losses = [float(segmentation_loss(lg, torch.from_numpy(m[i : i + 4]), weights)) for lg, i in batches]
+        cm = sum(confusion(lg.argmax(1).numpy(), m[i : i + 4]) for lg, i in batches)
+        assert both[name][0] == pytest.approx(np.mean(losses), rel=1e-6)
         assert np.array_equal(both[name][1], cm)
+        assert evaluate(model, images, m, weights, batch_size=4)[0] == pytest.approx(both[name][0], rel=1e-6)
     assert both["weak"][1].sum() < both["full"][1].sum()
 
 

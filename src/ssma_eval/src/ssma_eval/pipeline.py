@@ -223,13 +223,16 @@ class Stages:
 
     # -- 3. BEV datasets -------------------------------------------------------------
     def bev(self) -> bool:
-        train, ssl, evals = self.worlds("train"), self.worlds("ssl"), self.worlds("eval")
+        # The ssl world needs none: train-ssl makes its BEVs from the bag as it drives.
+        train, evals = self.worlds("train"), self.worlds("eval")
         if not train or not evals:
             return self.skip("bev", "needs collected train and eval worlds")
         out = str(self.run_dir / "bev")
-        steps = [["bev-dataset", *map(str, train + ssl), "--out", out, "--spacing", str(self.config.train_spacing)]]
-        steps.append(["bev-dataset", *map(str, evals), "--out", out, "--spacing", str(self.config.eval_spacing)])
-        return self.command("bev", *steps)
+        return self.command(
+            "bev",
+            ["bev-dataset", *map(str, train), "--out", out, "--spacing", str(self.config.train_spacing)],
+            ["bev-dataset", *map(str, evals), "--out", out, "--spacing", str(self.config.eval_spacing)],
+        )
 
     def bev_files(self, kind: str) -> list[pathlib.Path]:
         return [p for w in self.worlds(kind) if (p := self.run_dir / "bev" / f"{w.name}.npz").is_file()]
@@ -309,10 +312,9 @@ class Stages:
         missing = [k for k, p in ckpts.items() if not p.is_file()]
         if not evals or missing:
             return self.skip("map", f"needs an eval world and the checkpoints ({', '.join(missing) or 'ok'})")
-        args = [f"--{k}" for k in ckpts]
         argv = ["map-eval", str(evals[0])]
-        for flag, path in zip(args, ckpts.values(), strict=True):
-            argv += [flag, str(path)]
+        for flag, path in ckpts.items():
+            argv += [f"--{flag}", str(path)]
         argv += ["--threads", str(self.config.threads), "--delete-bag", "--out", str(self.run_dir / "map")]
         return self.command("map", argv)
 

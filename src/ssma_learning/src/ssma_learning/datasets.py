@@ -100,12 +100,11 @@ def window_features(
     t_imu = check_times(arrays.t_imu, "t_imu")
     t_state = check_times(arrays.t_state, "t_state")
     needed = {name for name in features.names if name in arrays.state}
-    needed |= {name[: -len("_lp")] for name in features.names if name.endswith("_lp")} & set(arrays.state)
     state_on_imu = {
         name: resample(t_state, arrays.state[name], t_imu, "hold" if name in HELD_STATE_FIELDS else "linear")
         for name in needed
     }
-    per_sample = sim_features({**arrays.imu, "t": t_imu}, state_on_imu, features.names)
+    per_sample = sim_features(arrays.imu, state_on_imu, features.names)
     starts = np.asarray(starts, dtype=float).reshape(-1)
     grid = starts[:, None] + np.arange(window)[None, :] / rate
     x = interpolate(t_imu, per_sample, grid.ravel())

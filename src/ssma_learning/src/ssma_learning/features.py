@@ -11,15 +11,6 @@ features representing inertial readings"). The paper does not list them; ours:
   held onto the IMU stamps: the labels are defined by them (eq. 2-5), and medium
   against high mobility cannot be told from inertia alone.
 
-The default dataset (config/learning.yaml) is ours, for the default preset: the labels
-depend on more than one window (eq. 1 compares a window with the one before it, and the
-reference stays latched while the vehicle is stuck, often for 10-25 s), so the classifier
-sees ``context`` s of history before each labeler window, at a ``rate`` of 10 Hz. So that
-10 Hz loses nothing the labels depend on, the inertial channels are causal means over
-the last ``LOWPASS`` s (``ax_lp`` ...) and ``vib`` carries the vibration: the RMS over the
-last ``LOWPASS`` s of a_z minus its causal mean over ``VIB_MEAN`` s (eq. 1's v(t)). Causal
-(past samples only), so that the online node computes the same values as the dataset.
-
 Any other set can be named in config/learning.yaml ``sim_features.names`` from
 ``SIM_FEATURES``. Real logs in the BorealTC layout have their own columns (csv_logs).
 """
@@ -49,40 +40,6 @@ def _imu(field: str, axis: int) -> Callable[[ArrayMap, ArrayMap], np.ndarray]:
     return lambda imu, state: np.asarray(imu[field], dtype=float)[:, axis]
 
 
-LOWPASS = 0.1  #: s, causal mean of the ``*_lp`` channels and the span of ``vib``
-VIB_MEAN = 1.0  #: s, the causal mean ``vib`` removes from a_z (the labeler's window)
-
-
-def _samples(imu: ArrayMap, seconds: float) -> int:
-    """Samples spanning ``seconds`` at the IMU's median rate (imu["t"], s)."""
-    t = np.asarray(imu["t"], dtype=float)
-    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.01
-    return max(1, int(round(seconds / max(dt, 1e-6))))
-
-
-def causal_mean(values: np.ndarray, n: int) -> np.ndarray:
-    """Mean over each sample and the n - 1 before it (fewer at the start)."""
-    values = np.asarray(values, dtype=float)
-    c = np.concatenate([[0.0], np.cumsum(values)])
-    i = np.arange(1, values.size + 1)
-    lo = np.maximum(i - n, 0)
-    return (c[i] - c[lo]) / (i - lo)
-
-
-def _lowpass(name: str) -> Callable[[ArrayMap, ArrayMap], np.ndarray]:
-    def get(imu: ArrayMap, state: ArrayMap) -> np.ndarray:
-        return causal_mean(SIM_FEATURES[name](imu, state), _samples(imu, LOWPASS))
-
-    return get
-
-
-def vibration(imu: ArrayMap, state: ArrayMap) -> np.ndarray:
-    """RMS over the last LOWPASS s of a_z minus its causal mean over VIB_MEAN s (m/s^2)."""
-    az = np.asarray(imu["linear_acceleration"], dtype=float)[:, 2]
-    v = az - causal_mean(az, _samples(imu, VIB_MEAN))
-    return np.sqrt(causal_mean(v * v, _samples(imu, LOWPASS)))
-
-
 def _state(field: str, reduce_wheels: bool = False) -> Callable[[ArrayMap, ArrayMap], np.ndarray]:
     def get(imu: ArrayMap, state: ArrayMap) -> np.ndarray:
         values = np.asarray(state[field], dtype=float)
@@ -108,9 +65,7 @@ SIM_FEATURES: dict[str, Callable[[ArrayMap, ArrayMap], np.ndarray]] = {
     "motor_current": _state("motor_current"),
     "speed": _state("speed"),
     "wheel_rpm": _state("wheel_rpm", reduce_wheels=True),
-    "vib": vibration,
 }
-SIM_FEATURES.update({f"{n}_lp": _lowpass(n) for n in ("ax", "ay", "az", "wx", "wy", "wz", "pitch")})
 
 #: VehicleState fields that are controller outputs (held); the others are interpolated.
 HELD_STATE_FIELDS = frozenset({"accelerator", "direction", "brake", "motor_torque", "steering_angle"})
@@ -124,7 +79,7 @@ class SimFeatureConfig:
     #: s of history before each labeler window that the classifier also sees: eq. 1
     #: compares a window with the one w before it, so a window alone cannot tell a drop
     context: float = 0.0
-    #: Hz of the feature time base (the IMU's rate, or less with the ``*_lp`` channels)
+    #: Hz of the feature time base (the IMU's nominal rate)
     rate: float = 100.0
 
     def __post_init__(self) -> None:
@@ -140,8 +95,7 @@ class SimFeatureConfig:
 
 
 def sim_features(imu: ArrayMap, state: ArrayMap, names: tuple[str, ...]) -> np.ndarray:
-    """(n, len(names)) float32 features, one row per IMU sample; ``imu["t"]`` (s) is
-    needed by the causal channels (``vib``, ``*_lp``)."""
+    """(n, len(names)) float32 features, one row per IMU sample."""
     columns = [SIM_FEATURES[name](imu, state) for name in names]
     return np.stack(columns, axis=1).astype(np.float32)
 

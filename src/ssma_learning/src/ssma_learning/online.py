@@ -15,7 +15,7 @@ import numpy as np
 
 from ssma_learning.checkpoint import MobilityClassifier
 from ssma_learning.datasets import SimArrays, wheel_surface_speed, window_features
-from ssma_learning.features import VIB_MEAN, SimFeatureConfig
+from ssma_learning.features import SimFeatureConfig
 from ssma_learning.labeling import Cause, GoNoGoEvent, GoNoGoLabeler, Mobility
 
 STATE_FIELDS = (
@@ -54,8 +54,8 @@ class OnlineEstimator:
         self.labeler = labeler
         self.config = config or OnlineConfig()
         self.features = SimFeatureConfig(names=tuple(classifier.feature_names), rate=self.config.rate)
-        # The classifier's window (with its context) and the causal channels' history.
-        self._buffer = max(self.config.buffer, classifier.window / self.config.rate + VIB_MEAN + 1.0)
+        # At least the classifier's window (with its context, if its dataset had one).
+        self._buffer = max(self.config.buffer, classifier.window / self.config.rate + 1.0)
         self._imu = collections.deque()
         self._state = collections.deque()
         self.dropped = 0  #: samples with NaN/inf, not used

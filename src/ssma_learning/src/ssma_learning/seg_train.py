@@ -115,15 +115,7 @@ def evaluate(
     model: MobileNetSegmenter, images: np.ndarray, masks: np.ndarray, weights: torch.Tensor, batch_size: int = 16
 ) -> tuple[float, np.ndarray]:
     """(mean loss, confusion matrix) of a labeled set."""
-    model.eval()
-    losses, cm = [], np.zeros((3, 3), np.int64)
-    with torch.no_grad():
-        for i in range(0, len(images), batch_size):
-            logits = model(images_to_tensor(images[i : i + batch_size]))
-            target = torch.from_numpy(masks[i : i + batch_size])
-            losses.append(float(segmentation_loss(logits, target, weights)))
-            cm += confusion(logits.argmax(1).numpy(), masks[i : i + batch_size])
-    return (float(np.mean(losses)) if losses else float("nan")), cm
+    return evaluate_masks(model, images, {"masks": masks}, weights, batch_size)["masks"]
 
 
 def evaluate_masks(
@@ -133,7 +125,8 @@ def evaluate_masks(
     weights: torch.Tensor,
     batch_size: int = 16,
 ) -> dict[str, tuple[float, np.ndarray]]:
-    """``evaluate`` of several mask sets of the same images with one forward pass per batch."""
+    """name -> (mean loss over batches, confusion matrix) of several mask sets of the same
+    images, with one forward pass per batch."""
     model.eval()
     losses = {k: [] for k in masks}
     cms = {k: np.zeros((3, 3), np.int64) for k in masks}
