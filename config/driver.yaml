@@ -15,6 +15,10 @@ goal_timeout: 90.0           # s of sim time on one goal before a new one is pic
 cruise_speed: 1.5            # m/s on a straight line
 turn_speed_fraction: 0.5     # fraction of cruise_speed kept at full steering lock
 lookahead: 3.0               # m, pure-pursuit lookahead along the line to the goal
+avoid_obstacles: true        # steer around the trees and rocks of ground_truth/terrain
+avoid_clearance: 1.0         # m from an obstacle cell to the vehicle's centre line
+avoid_horizon: 5.0           # m of each candidate steering arc checked
+avoid_arcs: 15               # candidate steering angles, evenly from -max to +max
 
 stuck_min_command: 0.3       # m/s: a commanded speed above this that does not move it...
 stuck_max_speed: 0.1         # m/s: ...with |speed| below this...

@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Drives the simulated vehicle between random goals for data collection.
 
-Subscribes ground_truth/odom; publishes cmd_drive at ~rate Hz of sim time, driver/goal
+Subscribes ground_truth/odom and, to steer around trees and rocks the way the paper's
+human driver does, the obstacle cells (100) of the latched ground_truth/terrain (never
+its classes: the driver does not know the mobility it drives on); publishes cmd_drive at ~rate Hz of sim time, driver/goal
 and diagnostics; calls sim/reset_vehicle (random pose) when the driver gives up too
 often. The behaviour is ssma_sim.driver.RandomGoalDriver; its parameters come from the
 private namespace (config/driver.yaml), the world and vehicle limits from the sim's.
@@ -12,10 +14,11 @@ import math
 import sys
 import time
 
+import numpy as np
 import rospy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import OccupancyGrid, Odometry
 
 from ssma_msgs.msg import DriveCommand as DriveCommandMsg
 from ssma_msgs.srv import ResetVehicle
@@ -24,6 +27,7 @@ from ssma_sim.driver import (
     DriverConfig,
     DriverNodeConfig,
     DriverState,
+    ObstacleGrid,
     RandomGoalDriver,
     node_configs,
 )
@@ -52,7 +56,29 @@ class DriverNode:
         self._goal_pub = rospy.Publisher("driver/goal", PointStamped, queue_size=1, latch=True)
         self._diag_pub = rospy.Publisher("diagnostics", DiagnosticArray, queue_size=1)
         self._reset = rospy.ServiceProxy("sim/reset_vehicle", ResetVehicle)
+        self._obstacles = None
         rospy.Subscriber("ground_truth/odom", Odometry, self._on_odom, queue_size=1)
+        if config.avoid_obstacles:
+            rospy.Subscriber("ground_truth/terrain", OccupancyGrid, self._on_terrain, queue_size=1)
+
+    def _on_terrain(self, msg: OccupancyGrid) -> None:
+        info = msg.info
+        data = np.asarray(msg.data, dtype=np.int16)
+        if info.width == 0 or info.height == 0 or data.size != info.width * info.height:
+            rospy.logerr("driver: ground_truth/terrain: %d cells for %dx%d: ignored", data.size, info.width, info.height)
+            return
+        q = info.origin.orientation
+        if abs(q.z) > 1e-6 or abs(q.x) > 1e-6 or abs(q.y) > 1e-6:
+            rospy.logerr("driver: ground_truth/terrain: rotated grids are not supported: ignored")
+            return
+        self._obstacles = ObstacleGrid(
+            data.reshape(info.height, info.width) == 100,
+            (info.origin.position.x, info.origin.position.y),
+            info.resolution,
+            self._driver_config.avoid_clearance,
+        )
+        self._driver.set_obstacles(self._obstacles)
+        rospy.loginfo("driver: steering around %d obstacle cells", int((data == 100).sum()))
 
     def _on_odom(self, msg: Odometry) -> None:
         self._odom = msg
@@ -71,6 +97,7 @@ class DriverNode:
     def _start_over(self) -> None:
         rospy.logwarn("driver: sim time jumped back: the driver starts over")
         self._driver = RandomGoalDriver(self._driver_config)
+        self._driver.set_obstacles(self._obstacles)
         self._last_goal_stamp = self._last_diagnostics = -math.inf
 
     def _tick(self) -> None:

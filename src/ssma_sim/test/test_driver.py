@@ -5,6 +5,7 @@ import math
 import pathlib
 import sys
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "python"))
@@ -15,6 +16,7 @@ from ssma_sim.driver import (
     DriverConfig,
     DriverNodeConfig,
     DriverState,
+    ObstacleGrid,
     RandomGoalDriver,
     node_configs,
 )
@@ -107,6 +109,72 @@ def test_drives_to_goals_in_open_space():
         out.command.speed for _, out, _ in records if abs(out.command.steering_angle) == config.max_steering_angle
     ]
     assert full_lock and all(s == pytest.approx(0.75) for s in full_lock)
+
+
+def _forest(seed=5, trees=60, resolution=0.25):
+    """A 100 m world's obstacle cells: square trees of 0.5-1 m, none near the origin."""
+    rng = np.random.default_rng(seed)
+    blocked = np.zeros((400, 400), dtype=bool)
+    centres = []
+    while len(centres) < trees:
+        cx, cy = rng.uniform(-40.0, 40.0, size=2)
+        if math.hypot(cx, cy) < 5.0:
+            continue
+        half = rng.uniform(0.25, 0.5)
+        ix0, ix1 = (int((c + 50.0) / resolution) for c in (cx - half, cx + half))
+        iy0, iy1 = (int((c + 50.0) / resolution) for c in (cy - half, cy + half))
+        blocked[iy0 : iy1 + 1, ix0 : ix1 + 1] = True
+        centres.append((cx, cy))
+    return blocked
+
+
+def _closest_approach(blocked, track, resolution=0.25):
+    """Smallest distance (m) from a track's points to the centre of a blocked cell."""
+    iy, ix = np.nonzero(blocked)
+    cells = np.stack([(ix + 0.5) * resolution - 50.0, (iy + 0.5) * resolution - 50.0], axis=1)
+    track = np.asarray(track)
+    return min(float(np.min(np.hypot(*(cells - p).T))) for p in track)
+
+
+def test_obstacle_grid_grows_cells_by_the_clearance():
+    blocked = np.zeros((20, 20), dtype=bool)
+    blocked[10, 10] = True  # the cell spanning x, y in [0, 0.25) with the origin at -2.5
+    grid = ObstacleGrid(blocked, (-2.5, -2.5), 0.25, clearance=0.6)
+    x = np.array([0.1, 0.1 + 0.5, 0.1 + 0.75, 0.1, -2.4, 10.0])
+    y = np.array([0.1, 0.1, 0.1, 0.1 - 0.5, -2.4, 10.0])
+    # The cell, 2 cells away (0.5 m <= 0.6), 3 cells away (0.75 m), 2 below, a far
+    # corner, outside the grid.
+    assert grid.blocked_at(x, y).tolist() == [True, True, False, True, False, False]
+    with pytest.raises(ValueError, match="2-D"):
+        ObstacleGrid(np.zeros(5, dtype=bool), (0.0, 0.0), 0.25, 0.6)
+
+
+def test_steers_around_obstacles_and_draws_goals_off_them():
+    blocked = _forest()
+    config = DriverConfig(seed=4)
+    tracks = {}
+    for avoid in (False, True):
+        driver = RandomGoalDriver(config)
+        grid = ObstacleGrid(blocked, (-50.0, -50.0), 0.25, config.avoid_clearance)
+        if avoid:
+            driver.set_obstacles(grid)
+        vehicle = KinematicVehicle()
+        track, goals = [], set()
+
+        def note(t, v, driver=driver, track=track, goals=goals):
+            track.append((v.x, v.y))
+            if driver.goal is not None:
+                goals.add(driver.goal)
+
+        run(driver, vehicle, 600.0, on_step=note)
+        tracks[avoid] = (track, driver, goals, grid)
+    track, driver, goals, grid = tracks[True]
+    # Half the vehicle's width (0.385 m) and a little: it never touches a tree.
+    assert _closest_approach(blocked, track) > 0.5
+    assert driver.stats.goals_reached >= 10
+    assert not any(grid.blocked_at(np.array([gx]), np.array([gy]))[0] for gx, gy in goals)
+    # The same drive without the grid runs through trees: the check above can fail.
+    assert _closest_approach(blocked, tracks[False][0]) < 0.2
 
 
 def test_pure_pursuit_steers_towards_the_goal():
@@ -311,7 +379,9 @@ def test_driver_yaml_and_the_sim_make_the_node_configs():
     assert (driver.world_size_x, driver.world_size_y, driver.seed) == (80.0, 60.0, 11)
     assert driver.recovery_timeout == 25.0 and driver.resets_after_giveups == 2
     # Every key of driver.yaml is a parameter of the node or of the driver.
-    assert set(private) <= {f.name for f in dataclasses.fields(DriverConfig)} | {"rate", "reset_timeout"}
+    assert set(private) <= {f.name for f in dataclasses.fields(DriverConfig)} | {
+            f.name for f in dataclasses.fields(DriverNodeConfig)
+        }
 
 
 @pytest.mark.parametrize(

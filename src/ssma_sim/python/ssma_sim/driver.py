@@ -6,6 +6,11 @@ the way the human driver of the paper's Fig. 8 does: sawtooth accelerator attemp
 RAW mode, then a change of direction, then forward again. Failing that it gives up on
 the goal, and after a few consecutive give-ups it asks for the vehicle to be reset.
 
+Given an :class:`ObstacleGrid` (the trees and rocks a human driver sees), the driver
+checks the arc each steering angle would drive over the next ``avoid_horizon`` metres
+and takes the free arc closest to pure pursuit's: it drives into mud, but not into a
+tree. Goals are drawn off obstacles. Without a grid it drives straight lines.
+
 Everything runs on the time passed to :meth:`RandomGoalDriver.step`; nothing reads a
 clock, and one seed gives one sequence of goals.
 """
@@ -47,6 +52,9 @@ class DriverConfig:
     cruise_speed: float = 1.5  #: m/s on a straight line
     turn_speed_fraction: float = 0.5  #: fraction of cruise_speed kept at full lock
     lookahead: float = 3.0  #: m, pure-pursuit lookahead along the line to the goal
+    avoid_clearance: float = 1.0  #: m from an obstacle's cell to the vehicle's centre line
+    avoid_horizon: float = 5.0  #: m of each steering arc checked for obstacles
+    avoid_arcs: int = 15  #: steering angles tried, evenly from -max to +max
 
     stuck_min_command: float = 0.3  #: m/s, commanded speed that should move it
     stuck_max_speed: float = 0.1  #: m/s, |speed| below which the vehicle is not moving
@@ -73,6 +81,9 @@ class DriverConfig:
             "cruise_speed",
             "turn_speed_fraction",
             "lookahead",
+            "avoid_clearance",
+            "avoid_horizon",
+            "avoid_arcs",
             "stuck_max_speed",
             "stuck_time",
             "tooth_period",
@@ -116,6 +127,7 @@ class DriverNodeConfig:
 
     rate: float = 20.0  #: Hz of sim time at which cmd_drive is published
     reset_timeout: float = 10.0  #: s (wall) to wait for sim/reset_vehicle
+    avoid_obstacles: bool = True  #: steer around the obstacle cells of ground_truth/terrain
 
     def __post_init__(self) -> None:
         require("rate", self.rate > 0, "must be > 0")
@@ -151,6 +163,45 @@ def node_configs(private: Mapping[str, object], sim: Mapping[str, object]) -> tu
         return load_config(DriverNodeConfig, node_values), load_config(DriverConfig, driver_values)
     except ConfigError as error:
         raise ConfigError(SIM_PARAMS.get(error.key, "~" + error.key), error.reason) from None
+
+
+class ObstacleGrid:
+    """Cells the vehicle must not drive into, grown by a clearance.
+
+    ``blocked`` is a (rows = y, cols = x) boolean array; cell (0, 0) has its lower
+    corner at ``origin`` (m, map frame), cells are ``resolution`` m square; the
+    layout of a nav_msgs/OccupancyGrid. Outside the grid counts as free.
+    """
+
+    def __init__(self, blocked: np.ndarray, origin: tuple[float, float], resolution: float, clearance: float):
+        blocked = np.asarray(blocked, dtype=bool)
+        if blocked.ndim != 2:
+            raise ValueError(f"obstacle grid must be 2-D, got shape {blocked.shape}")
+        if not resolution > 0:
+            raise ValueError(f"obstacle grid resolution must be > 0, got {resolution}")
+        self.origin = (float(origin[0]), float(origin[1]))
+        self.resolution = float(resolution)
+        # Grow each blocked cell by a disc of the clearance (cell centres within it).
+        reach = int(math.ceil(clearance / resolution))
+        grown = blocked.copy()
+        rows, cols = blocked.shape
+        for dy in range(-reach, reach + 1):
+            for dx in range(-reach, reach + 1):
+                if (dx == 0 and dy == 0) or math.hypot(dx, dy) * resolution > clearance:
+                    continue
+                src = blocked[max(0, -dy) : rows - max(0, dy), max(0, -dx) : cols - max(0, dx)]
+                grown[max(0, dy) : rows - max(0, -dy), max(0, dx) : cols - max(0, -dx)] |= src
+        self.grown = grown
+
+    def blocked_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Whether each point (m, map frame) lies in a grown obstacle cell."""
+        ix = np.floor((np.asarray(x) - self.origin[0]) / self.resolution).astype(int)
+        iy = np.floor((np.asarray(y) - self.origin[1]) / self.resolution).astype(int)
+        rows, cols = self.grown.shape
+        inside = (ix >= 0) & (ix < cols) & (iy >= 0) & (iy < rows)
+        out = np.zeros(ix.shape, dtype=bool)
+        out[inside] = self.grown[iy[inside], ix[inside]]
+        return out
 
 
 class DriveMode(enum.IntEnum):
@@ -199,6 +250,7 @@ class DriverStats:
     goals_timed_out: int = 0
     stuck_events: int = 0  #: times a recovery started
     recoveries: int = 0  #: recoveries that freed the vehicle
+    blocked_steps: int = 0  #: steps where every steering arc ran into an obstacle
     giveups: int = 0  #: recoveries that timed out
     resets: int = 0  #: vehicle resets that succeeded
     resets_failed: int = 0
@@ -221,6 +273,44 @@ class RandomGoalDriver:
         self._held = (0.0, 1)  # recovery: accelerator and direction while moving freely
         self._consecutive_giveups = 0
         self._last_t: float | None = None
+        self._obstacles: ObstacleGrid | None = None
+        self._arcs = self._arc_points()
+
+    def set_obstacles(self, grid: ObstacleGrid | None) -> None:
+        """The obstacles to steer around from now on (None: none)."""
+        self._obstacles = grid
+
+    def _arc_points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Candidate steering angles and points (vehicle frame, one row per angle) along their arcs."""
+        c = self.config
+        angles = np.linspace(-c.max_steering_angle, c.max_steering_angle, c.avoid_arcs)
+        points = [_arc(float(a), c.wheelbase, c.avoid_horizon) for a in angles]
+        return angles, np.array([p[0] for p in points]), np.array([p[1] for p in points])
+
+    def _avoid(self, x: float, y: float, yaw: float, wanted: float) -> float:
+        """The steering angle closest to ``wanted`` whose arc is free of obstacles.
+
+        ``wanted`` itself when its arc is free or there is no grid. When no arc is free
+        for the whole horizon (next to a tree) the one that stays free longest wins.
+        """
+        grid = self._obstacles
+        if grid is None:
+            return wanted
+        c = self.config
+        wx, wy = _arc(wanted, c.wheelbase, c.avoid_horizon)
+        angles, px, py = self._arcs
+        angles = np.concatenate([[wanted], angles])
+        px, py = np.vstack([wx, px]), np.vstack([wy, py])
+        cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+        blocked = grid.blocked_at(x + cos_yaw * px - sin_yaw * py, y + sin_yaw * px + cos_yaw * py)
+        # Points free before the first blocked one (all of them when none is blocked).
+        free = np.where(blocked.any(axis=1), blocked.argmax(axis=1), blocked.shape[1])
+        if free[0] == blocked.shape[1]:
+            return wanted
+        if free.max() < blocked.shape[1]:
+            self.stats.blocked_steps += 1
+        best = np.flatnonzero(free == free.max())
+        return float(angles[best[np.argmin(np.abs(angles[best] - wanted))]])
 
     @property
     def state(self) -> DriverState:
@@ -358,6 +448,7 @@ class RandomGoalDriver:
             distance = max(math.hypot(local_x, local_y), 1e-6)
             steering = math.atan2(2.0 * c.wheelbase * math.sin(alpha), distance)
         steering = min(max(steering, -c.max_steering_angle), c.max_steering_angle)
+        steering = self._avoid(x, y, yaw, steering)
         turn = abs(steering) / c.max_steering_angle
         speed = c.cruise_speed * (1.0 - (1.0 - c.turn_speed_fraction) * turn)
         return steering, min(speed, c.max_speed)
@@ -375,6 +466,8 @@ class RandomGoalDriver:
         for _ in range(c.goal_attempts):
             gx = float(self._rng.uniform(-half_x, half_x))
             gy = float(self._rng.uniform(-half_y, half_y))
+            if self._obstacles is not None and self._obstacles.blocked_at(np.array([gx]), np.array([gy]))[0]:
+                continue
             distance = math.hypot(gx - x, gy - y)
             miss = max(c.goal_min_distance - distance, distance - c.goal_max_distance, 0.0)
             if miss < best_miss:
@@ -389,6 +482,15 @@ class RandomGoalDriver:
         self._state = DriverState.DRIVE
         self._slow_since = None
         self._moving_since = None
+
+
+def _arc(steering: float, wheelbase: float, horizon: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points every 0.25 m along the bicycle-model arc of ``steering``, vehicle frame."""
+    s = np.arange(0.25, horizon + 1e-9, 0.25)
+    curvature = math.tan(steering) / wheelbase
+    if abs(curvature) < 1e-9:
+        return s, np.zeros_like(s)
+    return np.sin(curvature * s) / curvature, (1.0 - np.cos(curvature * s)) / curvature
 
 
 def _elapsed(t: float, since: float, duration: float) -> bool:
