@@ -147,7 +147,9 @@ class SimTopicsTest(unittest.TestCase):
         self.assertGreater(float(moved.std()), 10.0, "a flat image is no camera view")
 
     def test_4_watchdog_stops_the_vehicle(self):
-        self.driver.speed(2.0)
+        # Circling at full lock (1.7 m radius) keeps it on the flat high-mobility ground
+        # around the spawn point: 10 m straight ahead may be mud that traps it.
+        self.driver.speed(2.0, 0.5)
         wait_sim(5.0)
         self.assertGreater(abs(self.rec["/vehicle/state"].last.speed), 1.0)
         self.driver.stop_sending()

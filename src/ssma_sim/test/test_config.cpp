@@ -35,7 +35,7 @@ TEST(Config, ProjectFilesLoadWithTheirValues) {
   EXPECT_DOUBLE_EQ(c.sensors.imu.rate, 100.0);
   EXPECT_EQ(c.terrain_types.size(), 6u);
   EXPECT_EQ(c.terrain_types[0].name, "mud");
-  EXPECT_DOUBLE_EQ(c.terrain_types[0].friction.max, 0.26);
+  EXPECT_DOUBLE_EQ(c.terrain_types[0].friction.max, 0.20);
   EXPECT_GE(c.sensors.camera.width, 320);
   EXPECT_GE(c.sensors.camera.height, 240);
 }

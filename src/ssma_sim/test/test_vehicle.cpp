@@ -195,8 +195,9 @@ TEST(Vehicle, MudSpinsTheWheelsAtFullAccelerator) {
 }
 
 TEST(Vehicle, RoughnessOfEachClassGivesDistinctVerticalVibration) {
-  // Enter a patch of `type` from asphalt at 1.5 m/s and measure the IMU on it.
-  auto rms = [](const std::string& type) {
+  // Enter a patch of `type` from asphalt at 1.5 m/s and measure the IMU on it while the
+  // vehicle moves (low ground traps it a few metres in: MudSpinsTheWheelsAtFullAccelerator).
+  auto rms = [](const std::string& type, int min_samples) {
     Simulator sim(test::flatConfig("asphalt"), customWorld("asphalt", [](double, double) { return 0.0; }, type));
     std::string msg;
     EXPECT_TRUE(sim.reset(false, -20.0, 0.0, 0.0, &msg)) << msg;
@@ -204,18 +205,18 @@ TEST(Vehicle, RoughnessOfEachClassGivesDistinctVerticalVibration) {
     int n = 0;
     test::driveFor(sim, speedCommand(1.5), 30.0, [&](const SensorEvents& ev) {
       const double x = sim.vehicle().pose().translation().x();
-      if (ev.imu && x > 3.0 && x < 25.0) {
+      if (ev.imu && x > 0.5 && x < 25.0 && std::abs(sim.vehicle().forwardSpeed()) > 0.3) {
         const double z = sim.imu().linear_acceleration.z();
         sum += z;
         sq += z * z;
         ++n;
       }
     });
-    EXPECT_GT(n, 1000) << type << ": the vehicle did not cross the patch";
+    EXPECT_GT(n, min_samples) << type << ": too few samples on the patch";
     const double mean = sum / std::max(n, 1);
     return std::sqrt(std::max(0.0, sq / std::max(n, 1) - mean * mean));
   };
-  const double high = rms("asphalt"), medium = rms("gravel"), low = rms("mud");
+  const double high = rms("asphalt", 1000), medium = rms("gravel", 1000), low = rms("mud", 50);
   RecordProperty("rms_high", std::to_string(high));
   RecordProperty("rms_medium", std::to_string(medium));
   RecordProperty("rms_low", std::to_string(low));

@@ -12,10 +12,23 @@
 using namespace ssma_sim;
 
 namespace {
-World generate(uint64_t seed) {
+World generate(uint64_t seed, int steep_mounds = -1) {
   SimulatorConfig c = test::projectConfig();
   c.world.seed = seed;
+  if (steep_mounds >= 0) c.world.steep_mounds = steep_mounds;
   return TerrainGenerator(c.world, c.terrain_types).generate();
+}
+
+// Largest slope (deg) and area (m^2) steeper than `limit_deg`, sampled every 0.5 m.
+std::pair<double, double> slopes(const World& w, double limit_deg) {
+  double steep_area = 0.0, max_slope = 0.0;
+  for (double y = w.minY(); y <= w.maxY(); y += 0.5)
+    for (double x = w.minX(); x <= w.maxX(); x += 0.5) {
+      const double s = w.slope(x, y) * 180.0 / M_PI;
+      max_slope = std::max(max_slope, s);
+      if (s > limit_deg) steep_area += 0.25;
+    }
+  return {max_slope, steep_area};
 }
 }  // namespace
 
@@ -36,23 +49,24 @@ TEST(World, OtherSeedOtherWorld) {
   EXPECT_NE(a.lighting.sun_direction, b.lighting.sun_direction);
 }
 
-TEST(World, DefaultSizeAndUnclimbableSlopes) {
+TEST(World, DefaultSizeAndGentleHills) {
   const World w = generate(1);
   EXPECT_GE(w.maxX() - w.minX(), 100.0 - 1e-9);
   EXPECT_GE(w.maxY() - w.minY(), 100.0 - 1e-9);
-  // Some ground steeper than 30 degrees (the motor gives up near 21).
-  double steep_area = 0.0, max_slope = 0.0;
-  for (double y = w.minY(); y <= w.maxY(); y += 0.5)
-    for (double x = w.minX(); x <= w.maxX(); x += 0.5) {
-      const double s = w.slope(x, y);
-      max_slope = std::max(max_slope, s);
-      if (s > 30.0 * M_PI / 180.0) steep_area += 0.25;
-    }
-  EXPECT_GT(max_slope * 180.0 / M_PI, 30.0);
-  EXPECT_GT(steep_area, 20.0) << "m^2 of ground steeper than 30 deg";
-  // Rolling hills: a height range of metres, not a flat plate.
+  // world.yaml: hills gentle enough that the terrain, not the slope, sets the accelerator
+  // (at most ~6 deg), and no steep mounds; still rolling ground, not a flat plate.
+  const auto [max_slope, steep_area] = slopes(w, 10.0);
+  EXPECT_LT(max_slope, 10.0);
+  EXPECT_GT(max_slope, 1.0);
   const auto [lo, hi] = std::minmax_element(w.heights.begin(), w.heights.end());
-  EXPECT_GT(*hi - *lo, 3.0);
+  EXPECT_GT(*hi - *lo, 0.5);
+}
+
+TEST(World, SteepMoundsAreUnclimbable) {
+  // Some ground steeper than 30 degrees (the motor gives up near 21).
+  const auto [max_slope, steep_area] = slopes(generate(1, 5), 30.0);
+  EXPECT_GT(max_slope, 30.0);
+  EXPECT_GT(steep_area, 20.0) << "m^2 of ground steeper than 30 deg";
 }
 
 TEST(World, PatchParametersInsideConfiguredRanges) {
