@@ -6,10 +6,14 @@
   <arg name="out_dir" default="/tmp/ssma_collect"/>
   <arg name="camera" default="true"/>
   <arg name="record" default="true"/>
+  <!-- The sim waits for the driver's next command rather than run more than this many
+       s of sim time past it: the drive does not depend on how loaded the machine is. -->
+  <arg name="lockstep" default="0.1"/>
 
   <include file="$(dirname)/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
+    <arg name="lockstep" value="$(arg lockstep)"/>
     <arg name="camera" value="$(arg camera)"/>
     <arg name="stop_after" value="$(arg duration)"/>
     <arg name="ground_truth_dir" value="$(arg out_dir)/ground_truth"/>

@@ -4,6 +4,7 @@
   <arg name="camera" default="true"/>
   <arg name="stop_after" default="0.0"/>
   <arg name="real_time_factor" default="0.0"/>
+  <arg name="lockstep" default="0.0"/>
   <arg name="ground_truth_dir" default=""/>
   <arg name="stats_file" default=""/>
   <arg name="spawn" default="origin"/>
@@ -23,6 +24,7 @@
     <param name="sensors/camera/enabled" value="$(arg camera)"/>
     <param name="stop_after" value="$(arg stop_after)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
+    <param name="lockstep" value="$(arg lockstep)"/>
     <param name="ground_truth_dir" value="$(arg ground_truth_dir)"/>
     <param name="stats_file" value="$(arg stats_file)"/>
     <param name="spawn" value="$(arg spawn)"/>

@@ -176,6 +176,8 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root) {
   top.number("real_time_factor", &s.real_time_factor, 0.0, 1000.0);
   top.boolean("publish_ground_truth_tf", &s.publish_ground_truth_tf);
   top.number("stop_after", &s.stop_after, 0.0, 1e7);
+  top.number("lockstep", &s.lockstep, 0.0, 10.0);
+  top.positive("lockstep_timeout", &s.lockstep_timeout, 60.0);
   top.string("spawn", &s.spawn, {"origin", "random"});
 
   Reader w(top.child("world"), "world");

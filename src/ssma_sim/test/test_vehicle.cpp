@@ -226,6 +226,45 @@ TEST(Vehicle, RoughnessOfEachClassGivesDistinctVerticalVibration) {
   EXPECT_GT(std::max(low, high) / std::min(low, high), 1.3);
 }
 
+TEST(Vehicle, CruiseAcceleratorFollowsTheMobilityClass) {
+  // The calibration terrain.yaml documents: at the driver's 1.5 m/s on flat ground, high
+  // ground needs an accelerator below the labeler's half threshold (0.4), medium ground
+  // between it and the No-Go threshold (0.8), and low ground stops the vehicle.
+  const SimulatorConfig project = test::projectConfig();
+  for (const TerrainType& type : project.terrain_types) {
+    Simulator sim(test::flatConfig("asphalt"), customWorld("asphalt", [](double, double) { return 0.0; }, type.name));
+    std::string msg;
+    ASSERT_TRUE(sim.reset(false, -8.0, 0.0, 0.0, &msg)) << msg;
+    double accel = 0, speed = 0, x_end = 0;
+    int n = 0;
+    test::driveFor(sim, speedCommand(1.5), 30.0, [&](const SensorEvents& ev) {
+      const double x = sim.vehicle().pose().translation().x();
+      x_end = x;
+      if (ev.state && x > 3.0 && x < 25.0) {
+        accel += sim.vehicleState().accelerator;
+        speed += std::abs(sim.vehicleState().speed);
+        ++n;
+      }
+    });
+    accel /= std::max(n, 1);
+    speed /= std::max(n, 1);
+    std::printf("%-12s %-6s accelerator %.2f, speed %.2f m/s, reached x = %.1f m\n", type.name.c_str(),
+                mobilityName(type.mobility), accel, speed, x_end);
+    if (type.mobility == Mobility::Low) {
+      EXPECT_LT(x_end, 6.0) << type.name << ": low ground should trap the vehicle";
+    } else {
+      EXPECT_GT(n, 100) << type.name;
+      EXPECT_NEAR(speed, 1.5, 0.2) << type.name;
+      if (type.mobility == Mobility::Medium) {
+        EXPECT_GT(accel, 0.45) << type.name;
+        EXPECT_LT(accel, 0.75) << type.name;
+      } else {
+        EXPECT_LT(accel, 0.25) << type.name;
+      }
+    }
+  }
+}
+
 TEST(Vehicle, WatchdogBrakesWithoutCommands) {
   Simulator sim(test::flatConfig("asphalt"));
   test::driveFor(sim, speedCommand(2.0), 6.0, [](const SensorEvents&) {});

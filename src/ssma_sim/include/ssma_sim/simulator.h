@@ -22,6 +22,10 @@ struct SimConfig {
   double real_time_factor = 0.0;       //!< 0 as fast as possible, k: k times real time
   bool publish_ground_truth_tf = true;  //!< publish odom->base_link from ground truth
   double stop_after = 0.0;             //!< s of sim time, then stop (0 never)
+  /// s of sim time the node may run past the stamp of the newest DriveCommand before it
+  /// waits for the next one (0: never waits). Engages with the first stamped command.
+  double lockstep = 0.0;
+  double lockstep_timeout = 1.0;       //!< s of wall time waited before running on without one
   std::string spawn = "origin";        //!< origin | random
 };
 

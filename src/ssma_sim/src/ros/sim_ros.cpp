@@ -101,6 +101,7 @@ void SimNode::run() {
       publishClock();
       // Commands are taken between clock ticks, so they act in sim-time order.
       ros::spinOnce();
+      if (sc.lockstep > 0.0) waitForDriver();
       if (sc.real_time_factor > 0.0) {
         const double ahead = sim_->time() / sc.real_time_factor - wallSeconds();
         if (ahead > 0) std::this_thread::sleep_for(std::chrono::duration<double>(ahead));
@@ -118,6 +119,28 @@ void SimNode::run() {
     }
   }
   writeStats();
+}
+
+void SimNode::waitForDriver() {
+  // A driver that cannot keep up (a loaded machine, a fast real-time factor) would miss
+  // its control periods and the watchdog would brake the vehicle: the drive would depend
+  // on the machine. Wait for it instead, as long as it is there.
+  const double limit = sim_->config().sim.lockstep;
+  if (last_command_stamp_ < 0.0 || sim_->time() <= last_command_stamp_ + limit) return;
+  ++lockstep_waits_;
+  const auto give_up = std::chrono::steady_clock::now() +
+                       std::chrono::duration<double>(sim_->config().sim.lockstep_timeout);
+  while (ros::ok() && last_command_stamp_ >= 0.0 && sim_->time() > last_command_stamp_ + limit) {
+    if (std::chrono::steady_clock::now() > give_up) {
+      ++lockstep_timeouts_;
+      ROS_WARN("sim: lockstep: no DriveCommand for %.1f s of wall time: running on until the next one",
+               sim_->config().sim.lockstep_timeout);
+      last_command_stamp_ = -1.0;
+      return;
+    }
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+    ros::spinOnce();
+  }
 }
 
 void SimNode::publishClock() {
@@ -338,6 +361,8 @@ void SimNode::publishDiagnostics() {
   kv("camera_frames", std::to_string(camera_frames_));
   kv("render_ms_mean", std::to_string(camera_frames_ ? render_ms_total_ / camera_frames_ : 0.0));
   kv("rejected_commands", std::to_string(rejected_commands_));
+  kv("lockstep_waits", std::to_string(lockstep_waits_));
+  kv("lockstep_timeouts", std::to_string(lockstep_timeouts_));
   kv("resets", std::to_string(resets_));
   kv("watchdog_braking", sim_->watchdogActive() ? "true" : "false");
   a.status.push_back(s);
@@ -356,7 +381,7 @@ void SimNode::writeStats() const {
         << ", \"wall_time_s\": " << wall << ", \"camera_frames\": " << camera_frames_
         << ", \"physics_steps\": " << sim_->steps() << ", \"render_ms_mean\": "
         << (camera_frames_ ? render_ms_total_ / camera_frames_ : 0.0) << ", \"rejected_commands\": "
-        << rejected_commands_ << ", \"resets\": " << resets_ << ", \"seed\": " << sim_->world().seed << "}\n";
+        << rejected_commands_ << ", \"lockstep_waits\": " << lockstep_waits_ << ", \"lockstep_timeouts\": " << lockstep_timeouts_ << ", \"resets\": " << resets_ << ", \"seed\": " << sim_->world().seed << "}\n";
   }
   std::filesystem::rename(tmp, stats_file_);
 }
@@ -374,6 +399,8 @@ void SimNode::onDriveCommand(const ssma_msgs::DriveCommand::ConstPtr& msg) {
     ++rejected_commands_;
     ROS_WARN_THROTTLE(5.0, "sim: dropped an invalid DriveCommand (NaN/inf or out of range); %lu so far",
                       static_cast<unsigned long>(rejected_commands_));
+  } else if (!msg->header.stamp.isZero()) {
+    last_command_stamp_ = std::max(last_command_stamp_, msg->header.stamp.toSec());
   }
 }
 

@@ -52,6 +52,12 @@ class SimNode {
   std::chrono::steady_clock::time_point wall_start_;
   uint64_t camera_frames_ = 0;
   uint64_t rejected_commands_ = 0;
+  // Lockstep (SimConfig::lockstep): sim time of the newest valid stamped DriveCommand
+  // (negative: none yet, or the driver timed out and lockstep waits for it to return).
+  double last_command_stamp_ = -1.0;
+  uint64_t lockstep_waits_ = 0;     //!< clock ticks that waited for a command
+  uint64_t lockstep_timeouts_ = 0;  //!< waits that gave up after lockstep_timeout
+  void waitForDriver();
   uint64_t resets_ = 0;
   double render_ms_total_ = 0.0;
   double last_diag_wall_ = 0.0;
