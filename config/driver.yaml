@@ -16,6 +16,7 @@ cruise_speed: 1.5            # m/s on a straight line
 turn_speed_fraction: 0.5     # fraction of cruise_speed kept at full steering lock
 lookahead: 3.0               # m, pure-pursuit lookahead along the line to the goal
 avoid_obstacles: true        # steer around the trees and rocks of ground_truth/terrain
+obstacles_timeout: 10.0      # s (wall) the vehicle is held until that grid arrives
 avoid_clearance: 1.0         # m from an obstacle cell to the vehicle's centre line
 avoid_horizon: 5.0           # m of each candidate steering arc checked
 avoid_arcs: 15               # candidate steering angles, evenly from -max to +max

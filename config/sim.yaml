@@ -7,4 +7,5 @@ stop_after: 0.0              # s of sim time after which the node exits (0: neve
 lockstep: 0.0                # s of sim time it may run past the newest stamped DriveCommand, then it
                              # waits for the next one (0: never waits; collect.launch: 0.1)
 lockstep_timeout: 1.0        # s of wall time it waits before running on without the driver
+lockstep_start_timeout: 20.0 # s of wall time it waits, before the first step, for a cmd_drive publisher
 spawn: origin                # origin | random

@@ -26,6 +26,7 @@ from ssma_sim.driver import (
     SIM_PARAMS,
     DriverConfig,
     DriverNodeConfig,
+    DriveMode,
     DriverState,
     ObstacleGrid,
     RandomGoalDriver,
@@ -57,6 +58,7 @@ class DriverNode:
         self._diag_pub = rospy.Publisher("diagnostics", DiagnosticArray, queue_size=1)
         self._reset = rospy.ServiceProxy("sim/reset_vehicle", ResetVehicle)
         self._obstacles = None
+        self._grid_wait_since = None
         rospy.Subscriber("ground_truth/odom", Odometry, self._on_odom, queue_size=1)
         if config.avoid_obstacles:
             rospy.Subscriber("ground_truth/terrain", OccupancyGrid, self._on_terrain, queue_size=1)
@@ -107,6 +109,18 @@ class DriverNode:
                 rospy.logwarn_throttle(5.0, "driver: no ground_truth/odom yet")
             return
         now = rospy.Time.now()
+        if self._config.avoid_obstacles and self._obstacles is None:
+            # Drive only once the obstacles are known; hold the vehicle (stamped, so a
+            # simulator in lockstep waits) for up to obstacles_timeout s of wall time.
+            if self._grid_wait_since is None:
+                self._grid_wait_since = time.monotonic()
+            if time.monotonic() - self._grid_wait_since < self._config.obstacles_timeout:
+                hold = DriveCommandMsg(mode=int(DriveMode.SPEED), speed=0.0)
+                hold.header.stamp = now
+                hold.header.frame_id = "base_link"
+                self._cmd_pub.publish(hold)
+                return
+            rospy.logwarn_once("driver: no ground_truth/terrain: driving without obstacle avoidance")
         if now.to_sec() < self._last_tick:
             self._start_over()
         self._last_tick = now.to_sec()
@@ -169,8 +183,13 @@ class DriverNode:
 
 def main() -> int:
     rospy.init_node("driver")
-    while not rospy.is_shutdown() and rospy.Time.now().is_zero():
-        time.sleep(0.05)  # wall time: sim time does not run before /clock does
+    # The simulator's parameters first (roslaunch sets them before it starts the nodes),
+    # then cmd_drive is advertised, then sim time: a simulator in lockstep waits for this
+    # publisher before it starts its clock.
+    while not rospy.is_shutdown() and not all(rospy.has_param(name) for name in SIM_PARAMS.values()):
+        if rospy.Time.now().to_sec() > 5.0:
+            break  # a running simulator without them: read_configs names the missing one
+        time.sleep(0.05)
     if rospy.is_shutdown():
         return 0
     try:
@@ -178,7 +197,12 @@ def main() -> int:
     except ConfigError as error:
         rospy.logfatal("driver: parameter %s: %s", error.key, error.reason)
         return 1
-    DriverNode(config, driver_config).spin()
+    node = DriverNode(config, driver_config)
+    while not rospy.is_shutdown() and rospy.Time.now().is_zero():
+        time.sleep(0.05)  # wall time: sim time does not run before /clock does
+    if rospy.is_shutdown():
+        return 0
+    node.spin()
     return 0
 
 

@@ -170,14 +170,15 @@ class Stages:
         results = {}
         # Camera worlds render on a core each: ``jobs`` at a time, the ssl world (rviz
         # snapshots, throttled: the longest) first. Camera-less worlds are throttled and
-        # light: they run beside them, ``jobs`` at a time too.
+        # light: they run beside them, half as many at a time (with ``jobs`` of them the
+        # machine was so loaded that rosbag lost a fifth of their IMU messages).
         camera = sorted(
             (w for w in worlds if not w[0].startswith("proprio-")), key=lambda w: not w[0].startswith("ssl-")
         )
         light = [w for w in worlds if w[0].startswith("proprio-")]
         with (
             concurrent.futures.ThreadPoolExecutor(max_workers=max(1, cfg.jobs)) as heavy_pool,
-            concurrent.futures.ThreadPoolExecutor(max_workers=max(1, cfg.jobs)) as light_pool,
+            concurrent.futures.ThreadPoolExecutor(max_workers=max(1, cfg.jobs // 2)) as light_pool,
         ):
             futures = [heavy_pool.submit(one, *w) for w in camera] + [light_pool.submit(one, *w) for w in light]
             for future in futures:

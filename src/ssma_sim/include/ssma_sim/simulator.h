@@ -26,6 +26,10 @@ struct SimConfig {
   /// waits for the next one (0: never waits). Engages with the first stamped command.
   double lockstep = 0.0;
   double lockstep_timeout = 1.0;       //!< s of wall time waited before running on without one
+  /// With lockstep: s of wall time to wait, before the first step, for a cmd_drive publisher
+  /// to connect (a driver starting on a loaded machine would otherwise find the vehicle
+  /// seconds of sim time on, braked by the watchdog, its first commands unheard).
+  double lockstep_start_timeout = 20.0;
   std::string spawn = "origin";        //!< origin | random
 };
 

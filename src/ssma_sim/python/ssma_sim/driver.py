@@ -128,10 +128,12 @@ class DriverNodeConfig:
     rate: float = 20.0  #: Hz of sim time at which cmd_drive is published
     reset_timeout: float = 10.0  #: s (wall) to wait for sim/reset_vehicle
     avoid_obstacles: bool = True  #: steer around the obstacle cells of ground_truth/terrain
+    obstacles_timeout: float = 10.0  #: s (wall) to hold the vehicle until that grid arrives
 
     def __post_init__(self) -> None:
         require("rate", self.rate > 0, "must be > 0")
         require("reset_timeout", self.reset_timeout > 0, "must be > 0")
+        require("obstacles_timeout", self.obstacles_timeout > 0, "must be > 0")
 
 
 #: DriverConfig fields the simulator owns, and the parameters it keeps them in.

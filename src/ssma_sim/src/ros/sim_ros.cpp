@@ -69,13 +69,16 @@ SimNode::SimNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
   }
   if (!ground_truth_dir_.empty()) saveGroundTruth(w, ground_truth_dir_);
 
-  clock_pub_ = nh.advertise<rosgraph_msgs::Clock>("/clock", 10);
-  imu_pub_ = nh.advertise<sensor_msgs::Imu>("imu/data", 100);
-  state_pub_ = nh.advertise<ssma_msgs::VehicleState>("vehicle/state", 50);
-  gps_pub_ = nh.advertise<sensor_msgs::NavSatFix>("gps/fix", 10);
-  image_pub_ = nh.advertise<sensor_msgs::Image>("camera/image_raw", 5);
-  info_pub_ = nh.advertise<sensor_msgs::CameraInfo>("camera/camera_info", 5);
-  odom_pub_ = nh.advertise<nav_msgs::Odometry>("ground_truth/odom", 50);
+  // Queues of ~20 s of sim time (2 s for images): at 12x real time a 100-message queue
+  // is 80 ms of wall time, and a rosbag starved that long on a loaded machine lost a
+  // fifth of the IMU messages of a drive (the labeler then misses its windows).
+  clock_pub_ = nh.advertise<rosgraph_msgs::Clock>("/clock", 100);
+  imu_pub_ = nh.advertise<sensor_msgs::Imu>("imu/data", 2000);
+  state_pub_ = nh.advertise<ssma_msgs::VehicleState>("vehicle/state", 1000);
+  gps_pub_ = nh.advertise<sensor_msgs::NavSatFix>("gps/fix", 100);
+  image_pub_ = nh.advertise<sensor_msgs::Image>("camera/image_raw", 20);
+  info_pub_ = nh.advertise<sensor_msgs::CameraInfo>("camera/camera_info", 20);
+  odom_pub_ = nh.advertise<nav_msgs::Odometry>("ground_truth/odom", 1000);
   terrain_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("ground_truth/terrain", 1, true);
   terrain_type_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("ground_truth/terrain_type", 1, true);
   terrain_display_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("ground_truth/terrain_display", 1, true);
@@ -95,6 +98,16 @@ void SimNode::run() {
   wall_start_ = std::chrono::steady_clock::now();
   publishClock();
   publishStatic();
+  if (sc.lockstep > 0.0) {
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::duration<double>(sc.lockstep_start_timeout);
+    while (ros::ok() && drive_sub_.getNumPublishers() == 0 && std::chrono::steady_clock::now() < give_up) {
+      ros::spinOnce();
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    if (drive_sub_.getNumPublishers() == 0)
+      ROS_WARN("sim: lockstep: no cmd_drive publisher after %.0f s: starting without one", sc.lockstep_start_timeout);
+    wall_start_ = std::chrono::steady_clock::now();
+  }
   while (ros::ok()) {
     const SensorEvents ev = sim_->step();
     if (ev.clock) {
