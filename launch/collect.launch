@@ -9,11 +9,15 @@
   <!-- The sim waits for the driver's next command rather than run more than this many
        s of sim time past it: the drive does not depend on how loaded the machine is. -->
   <arg name="lockstep" default="0.1"/>
+  <!-- rosbag has no flow control: when the machine is loaded the simulator yields to it
+       (and waits for the driver in lockstep), so that the bag loses no messages. -->
+  <arg name="sim_nice" default="5"/>
 
   <include file="$(dirname)/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     <arg name="lockstep" value="$(arg lockstep)"/>
+    <arg name="launch_prefix" value="nice -n $(arg sim_nice)"/>
     <arg name="camera" value="$(arg camera)"/>
     <arg name="stop_after" value="$(arg duration)"/>
     <arg name="ground_truth_dir" value="$(arg out_dir)/ground_truth"/>

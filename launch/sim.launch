@@ -5,6 +5,7 @@
   <arg name="stop_after" default="0.0"/>
   <arg name="real_time_factor" default="0.0"/>
   <arg name="lockstep" default="0.0"/>
+  <arg name="launch_prefix" default=""/>
   <arg name="ground_truth_dir" default=""/>
   <arg name="stats_file" default=""/>
   <arg name="spawn" default="origin"/>
@@ -14,7 +15,8 @@
 
   <param name="use_sim_time" value="true"/>
 
-  <node pkg="ssma_sim" type="sim_node" name="sim" output="screen" required="$(arg required)">
+  <node pkg="ssma_sim" type="sim_node" name="sim" output="screen" required="$(arg required)"
+        launch-prefix="$(arg launch_prefix)">
     <rosparam command="load" file="$(dirname)/../config/sim.yaml"/>
     <rosparam command="load" file="$(arg world_config)" ns="world"/>
     <rosparam command="load" file="$(dirname)/../config/terrain.yaml"/>

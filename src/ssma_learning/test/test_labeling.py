@@ -80,6 +80,25 @@ def test_eq1_drop_against_the_window_one_w_earlier_latched():
     np.testing.assert_allclose(ref, [np.nan, np.nan, 1.0, 1.0, 1.0, 1.0, 1.0])  # 5, 6: latched
 
 
+def test_eq1_latch_survives_a_lost_window():
+    # Stuck from window 3; window 5 is lost (a gap in the bag). With lag 2 the windows
+    # 6, 8, ... would compare with 5's NaN: the latch of window 4 carries the stop on.
+    cfg = LabelerConfig()
+    rms = np.array([1.0, 1.0, 1.0, 0.4, 0.4, np.nan, 0.4, 0.4, 0.4, 0.4])
+    main, ref = vibration_drop(rms, np.ones(10, dtype=bool), cfg)
+    np.testing.assert_array_equal(main, [False, False, False, True, True, False, True, True, True, True])
+    np.testing.assert_allclose(ref[3:], 1.0)
+    # One loud window (8) is not the end of the stop: window 9 still has window 7's latch.
+    rms[8] = 1.0
+    main, ref = vibration_drop(rms, np.ones(10, dtype=bool), cfg)
+    np.testing.assert_array_equal(main[6:], [True, True, False, True])
+    # Moving for two windows ends the latch; window 9 is a new drop against window 7.
+    rms[7] = rms[8] = 1.0
+    main, ref = vibration_drop(rms, np.ones(10, dtype=bool), cfg)
+    np.testing.assert_array_equal(main[6:], [True, False, False, True])
+    assert ref[9] == rms[7]
+
+
 def test_eq1_without_latch_compares_with_the_previous_window_only():
     rms = np.array([1.0, 1.0, 1.0, 0.4, 0.4, 0.4, 0.4])
     main, ref = vibration_drop(rms, np.ones(7, dtype=bool), LabelerConfig(latch_reference=False))
@@ -104,9 +123,9 @@ def test_eq1_eq2_torque_nogo():
     np.testing.assert_array_equal(w.cause, [GO] * 8 + [TORQUE] * 7)
     # (6.5 periods a half: each half's mean is not quite 0, hence the tolerance)
     assert w.rms[7] == pytest.approx(np.sqrt((1.0 + 0.05**2) / 2.0), rel=2e-3)
-    # The reference is one w (two hops) back, latched: even windows keep window 6's,
-    # odd ones window 7's, the last each chain saw moving.
-    np.testing.assert_allclose(w.reference[8:], [1.0, w.rms[7], 1.0, w.rms[7], 1.0, w.rms[7], 1.0])
+    # The reference is one w (two hops) back, latched: window 8 detected the stop against
+    # window 6, and every later window keeps that reference while the stop lasts.
+    np.testing.assert_allclose(w.reference[8:], 1.0)
 
 
 def test_eq1_eq3_traction_nogo():

@@ -16,7 +16,8 @@ seconds. For each window:
   (window k against window k - w/hop). A stop lasts longer than one window, and its
   second window would compare quiet with quiet, so the reference is latched
   (``latch_reference``): while the main condition holds, later windows keep comparing
-  with the last reference taken while the vehicle moved. The reference must exceed
+  with the last reference taken while the vehicle moved (the latest latched window of the
+  last w carries it on, so a window lost to a gap does not end a stop). The reference must exceed
   ``min_reference_rms`` (sensor noise of a vehicle at rest is no baseline), and the
   accelerator must be applied (its window statistic above ``accelerator_applied``;
   the paper says "above zero", the margin ignores controller noise). A window where
@@ -168,9 +169,11 @@ def vibration_drop(rms: np.ndarray, applied: np.ndarray, cfg: LabelerConfig) -> 
 
     Returns (main, reference): whether each window's V_RMS is below ``drop_ratio`` of its
     reference, the accelerator applied, and that reference (NaN where there is none).
-    Window k's reference is window k - lag's V_RMS, or, with ``latch_reference``, that
-    window's own reference when the main condition held there. NaN V_RMS (a gap) gives
-    no reference to the windows after it."""
+    Window k's reference is window k - lag's V_RMS, or, with ``latch_reference``, the
+    reference of the latest of windows k - lag ... k - 1 where the main condition held:
+    the drop is one state of the vehicle, not one per chain of windows ``lag`` apart, and
+    a window lost to a gap in the middle of a stop does not end it. NaN V_RMS (a gap)
+    gives no reference of its own."""
     rms = np.asarray(rms, dtype=float)
     applied = np.asarray(applied, dtype=bool)
     n = rms.size
@@ -178,7 +181,8 @@ def vibration_drop(rms: np.ndarray, applied: np.ndarray, cfg: LabelerConfig) -> 
     reference = np.full(n, np.nan)
     for k in range(cfg.lag, n):
         j = k - cfg.lag
-        reference[k] = reference[j] if cfg.latch_reference and main[j] else rms[j]
+        latched = [i for i in range(k - 1, j - 1, -1) if main[i]] if cfg.latch_reference else []
+        reference[k] = reference[latched[0]] if latched else rms[j]
         ref = reference[k]
         if np.isnan(ref) or np.isnan(rms[k]) or ref < cfg.min_reference_rms:
             continue
