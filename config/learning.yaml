@@ -35,6 +35,8 @@ labeler:
   spin_wheel_speed: 0.5        # m/s wheel surface speed: a No-Go this fast is traction; 0 off
   medium_requires_main: false  # true: eq. 4-5 only where eq. 1 holds
   min_coverage: 0.8            # fraction of a window's IMU samples needed to label it
+  max_gap: 5.0                 # s of windows lost to a gap (a bag that dropped messages) that a
+                               # latched stop survives: missing data is no sign of moving
 
 # Features of the simulator datasets (one row per IMU sample): 7 inertial readings
 # (body-frame acceleration and angular rate, pitch from the orientation) and the two

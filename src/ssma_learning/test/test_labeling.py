@@ -87,16 +87,17 @@ def test_eq1_latch_survives_a_lost_window():
     rms = np.array([1.0, 1.0, 1.0, 0.4, 0.4, np.nan, 0.4, 0.4, 0.4, 0.4])
     main, ref = vibration_drop(rms, np.ones(10, dtype=bool), cfg)
     np.testing.assert_array_equal(main, [False, False, False, True, True, False, True, True, True, True])
-    np.testing.assert_allclose(ref[3:], 1.0)
-    # One loud window (8) is not the end of the stop: window 9 still has window 7's latch.
+    np.testing.assert_allclose(ref[[3, 4, 6, 7, 8, 9]], 1.0)  # window 5: no reference of its own
+    # A loud window (8: it moved) ends the stop; window 9 compares with window 7 again.
     rms[8] = 1.0
     main, ref = vibration_drop(rms, np.ones(10, dtype=bool), cfg)
-    np.testing.assert_array_equal(main[6:], [True, True, False, True])
-    # Moving for two windows ends the latch; window 9 is a new drop against window 7.
-    rms[7] = rms[8] = 1.0
-    main, ref = vibration_drop(rms, np.ones(10, dtype=bool), cfg)
-    np.testing.assert_array_equal(main[6:], [True, False, False, True])
+    np.testing.assert_array_equal(main[6:], [True, True, False, False])
     assert ref[9] == rms[7]
+    # Longer gaps: the latch survives max_gap (5 s: 10 windows), not more.
+    for lost, latched in ((10, True), (11, False)):
+        rms = np.array([1.0, 1.0, 1.0, 0.4] + [np.nan] * lost + [0.4, 0.4])
+        main, _ = vibration_drop(rms, np.ones(rms.size, dtype=bool), cfg)
+        assert main[-1] == latched and main[-2] == latched, lost
 
 
 def test_eq1_without_latch_compares_with_the_previous_window_only():

@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 
 import numpy as np
 
@@ -99,6 +100,7 @@ class LabelerConfig:
     spin_wheel_speed: float = 0.5  #: m/s wheel surface speed: a No-Go this fast is traction; <= 0 off
     medium_requires_main: bool = True  #: eq. 4-5 only where eq. 1 holds (the paper's 615 = 205+190+220)
     min_coverage: float = 0.8  #: fraction of a window's expected IMU samples it needs
+    max_gap: float = 5.0  #: s of windows lost to a gap that a latched stop survives
 
     def __post_init__(self) -> None:
         if self.window <= 0 or self.hop <= 0:
@@ -112,6 +114,8 @@ class LabelerConfig:
             raise ValueError(f"peak_quantile must be in [0, 1], got {self.peak_quantile}")
         if not 0.0 < self.min_coverage <= 1.0:
             raise ValueError(f"min_coverage must be in (0, 1], got {self.min_coverage}")
+        if self.max_gap < 0:
+            raise ValueError(f"max_gap must be >= 0, got {self.max_gap}")
         if self.accelerator_threshold <= 0 or self.torque_threshold <= 0:
             raise ValueError("accelerator_threshold and torque_threshold must be > 0")
 
@@ -119,6 +123,11 @@ class LabelerConfig:
     def lag(self) -> int:
         """Windows between a window and its eq. 1 reference (w / hop)."""
         return round(self.window / self.hop)
+
+    @property
+    def max_gap_windows(self) -> int:
+        """Windows lost to a gap that a latched stop survives (max_gap / hop)."""
+        return int(math.floor(self.max_gap / self.hop + 1e-9))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,24 +178,32 @@ def vibration_drop(rms: np.ndarray, applied: np.ndarray, cfg: LabelerConfig) -> 
 
     Returns (main, reference): whether each window's V_RMS is below ``drop_ratio`` of its
     reference, the accelerator applied, and that reference (NaN where there is none).
-    Window k's reference is window k - lag's V_RMS, or, with ``latch_reference``, the
-    reference of the latest of windows k - lag ... k - 1 where the main condition held:
-    the drop is one state of the vehicle, not one per chain of windows ``lag`` apart, and
-    a window lost to a gap in the middle of a stop does not end it. NaN V_RMS (a gap)
-    gives no reference of its own."""
+    Window k's reference is window k - lag's V_RMS; with ``latch_reference``, once a
+    window meets the main condition its reference is kept for every later window while
+    the condition holds: the drop is one state of the vehicle (not one per chain of
+    windows ``lag`` apart), and windows lost to a gap (NaN V_RMS, no label of their own)
+    do not end it, for up to ``max_gap`` s of them: missing data is no sign of moving."""
     rms = np.asarray(rms, dtype=float)
     applied = np.asarray(applied, dtype=bool)
     n = rms.size
     main = np.zeros(n, dtype=bool)
     reference = np.full(n, np.nan)
-    for k in range(cfg.lag, n):
-        j = k - cfg.lag
-        latched = [i for i in range(k - 1, j - 1, -1) if main[i]] if cfg.latch_reference else []
-        reference[k] = reference[latched[0]] if latched else rms[j]
-        ref = reference[k]
-        if np.isnan(ref) or np.isnan(rms[k]) or ref < cfg.min_reference_rms:
+    latched, missing = np.nan, 0  # the reference of the stop in progress; gap windows since
+    for k in range(n):
+        if np.isnan(rms[k]):
+            missing += 1
+            if missing > cfg.max_gap_windows:
+                latched = np.nan
             continue
-        main[k] = bool(applied[k]) and rms[k] < cfg.drop_ratio * ref
+        missing = 0
+        if cfg.latch_reference and not np.isnan(latched):
+            reference[k] = latched
+        elif k >= cfg.lag:
+            reference[k] = rms[k - cfg.lag]
+        ref = reference[k]
+        if not (np.isnan(ref) or ref < cfg.min_reference_rms):
+            main[k] = bool(applied[k]) and rms[k] < cfg.drop_ratio * ref
+        latched = ref if main[k] else np.nan
     return main, reference
 
 
