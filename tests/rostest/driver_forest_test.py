@@ -1,7 +1,6 @@
 #!/usr/bin/env python3
 """rostest: in a forest the driver steers around every tree and rock, and still drives."""
 
-import math
 import sys
 import threading
 import time

@@ -3,8 +3,8 @@
 
 Subscribes ground_truth/odom and, to steer around trees and rocks the way the paper's
 human driver does, the obstacle cells (100) of the latched ground_truth/terrain (never
-its classes: the driver does not know the mobility it drives on); publishes cmd_drive at ~rate Hz of sim time, driver/goal
-and diagnostics; calls sim/reset_vehicle (random pose) when the driver gives up too
+its classes: the driver does not know the mobility it drives on); publishes cmd_drive
+at ~rate Hz of sim time, driver/goal and diagnostics; calls sim/reset_vehicle (random pose) when the driver gives up too
 often. The behaviour is ssma_sim.driver.RandomGoalDriver; its parameters come from the
 private namespace (config/driver.yaml), the world and vehicle limits from the sim's.
 """
@@ -24,9 +24,9 @@ from ssma_msgs.msg import DriveCommand as DriveCommandMsg
 from ssma_msgs.srv import ResetVehicle
 from ssma_sim.driver import (
     SIM_PARAMS,
+    DriveMode,
     DriverConfig,
     DriverNodeConfig,
-    DriveMode,
     DriverState,
     ObstacleGrid,
     RandomGoalDriver,
@@ -67,7 +67,9 @@ class DriverNode:
         info = msg.info
         data = np.asarray(msg.data, dtype=np.int16)
         if info.width == 0 or info.height == 0 or data.size != info.width * info.height:
-            rospy.logerr("driver: ground_truth/terrain: %d cells for %dx%d: ignored", data.size, info.width, info.height)
+            rospy.logerr(
+                "driver: ground_truth/terrain: %d cells for %dx%d: ignored", data.size, info.width, info.height
+            )
             return
         q = info.origin.orientation
         if abs(q.z) > 1e-6 or abs(q.x) > 1e-6 or abs(q.y) > 1e-6:

@@ -380,8 +380,8 @@ def test_driver_yaml_and_the_sim_make_the_node_configs():
     assert driver.recovery_timeout == 25.0 and driver.resets_after_giveups == 2
     # Every key of driver.yaml is a parameter of the node or of the driver.
     assert set(private) <= {f.name for f in dataclasses.fields(DriverConfig)} | {
-            f.name for f in dataclasses.fields(DriverNodeConfig)
-        }
+        f.name for f in dataclasses.fields(DriverNodeConfig)
+    }
 
 
 @pytest.mark.parametrize(
