@@ -30,5 +30,5 @@ teeth_per_direction: 3       # ramps before the direction (clutch) changes
 recovery_accelerator: 1.0    # accelerator [0, 1] at the top of a ramp
 free_speed: 0.3              # m/s: |speed| above this...
 free_time: 1.0               # s: ...for this long means free again (back to driving)
-recovery_timeout: 25.0       # s of recovery before the driver gives the goal up
-resets_after_giveups: 2      # consecutive give-ups after which the vehicle is reset
+recovery_timeout: 12.0       # s of recovery before the driver gives the goal up (two forward-reverse cycles)
+resets_after_giveups: 1      # consecutive give-ups after which the vehicle is reset (a new part of the world)

@@ -16,10 +16,11 @@ to leave them, cannot have been learned yet (it is logged, with all the figures)
 Label source: the /mobility/proprio estimates are published by this test from the
 simulator's ground truth (the class under the footprint at the middle of each 1 s window,
 at 10 Hz of sim time as proprio_node does: the same message, the same window), NOT by
-proprio_node's LSTM. An LSTM trained in the test's time cannot label terrain reliably (even
-trained ones give projected labels that agree with the ground truth on ~40 % of the pixels
-in ``ssma train-ssl``), and what is tested here is ssl_node: TF pose history, delay-aware
-projection, replay, training and publishing. launch/ssl.launch feeds it proprio_node's.
+proprio_node's LSTM: no LSTM can be trained in the test's time (the scenario's, trained on
+its own worlds, gives projected labels that agree with the ground truth on ~97 % of the
+pixels in ``ssma train-ssl``), and what is tested here is ssl_node: TF pose history,
+delay-aware projection, replay, training and publishing. launch/ssl.launch feeds it
+proprio_node's.
 
 Extractor: a randomly initialised MobileNetSegmenter saved with seg_train.save_segmenter
 (no ``train-cnn`` run fits the time); its frozen random features separate the terrain looks

@@ -377,7 +377,7 @@ def test_driver_yaml_and_the_sim_make_the_node_configs():
     node, driver = node_configs(private, SIM)
     assert node == DriverNodeConfig(rate=20.0, reset_timeout=10.0)
     assert (driver.world_size_x, driver.world_size_y, driver.seed) == (80.0, 60.0, 11)
-    assert driver.recovery_timeout == 25.0 and driver.resets_after_giveups == 2
+    assert driver.recovery_timeout == 12.0 and driver.resets_after_giveups == 1
     # Every key of driver.yaml is a parameter of the node or of the driver.
     assert set(private) <= {f.name for f in dataclasses.fields(DriverConfig)} | {
         f.name for f in dataclasses.fields(DriverNodeConfig)
