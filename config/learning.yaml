@@ -16,11 +16,13 @@
 # - Eq. 4-5 (half thresholds) "split the rest": every window that is not a No-Go is
 #   medium when its accelerator or torque reaches half the No-Go threshold, else high
 #   (medium_requires_main: false). The other reading (only windows where eq. 1 holds, as
-#   the paper's 615 = 205 + 190 + 220 suggests) is measured worse here, on 10 camera-less
-#   worlds of 300 s (seeds 41-50): its medium class is rare (8 % of windows) and hardly
-#   related to the terrain under the vehicle (5 % of medium-terrain windows), and the
-#   LSTM's mean recall on held-out worlds is 74.3 %; this reading gives 83.4 %, and 46 %
-#   of medium-terrain windows are labeled medium.
+#   the paper's 615 = 205 + 190 + 220 suggests) was measured worse, on 10 camera-less
+#   worlds of 300 s (seeds 41-50, before terrain.yaml's calibration): its medium class is
+#   rare (8 % of windows) and hardly related to the terrain under the vehicle (5 % of
+#   medium-terrain windows), and the LSTM's mean recall on held-out worlds is 74.3 %; this
+#   reading gives 83.4 %, and 46 % of medium-terrain windows are labeled medium. With the
+#   calibrated terrain, medium ground is where the accelerator sits between the half and
+#   the full threshold while moving: only this reading labels it medium.
 # - The vehicle state (50 Hz) is held onto the IMU stamps (100 Hz): controller outputs.
 labeler:
   window: 1.0                  # s, w: window length and eq. 1's shift

@@ -2,7 +2,7 @@
 """rostest (system): ssl_node trains its head online on a short simulated drive.
 
 The test writes the extractor, starts ssl_node, then the simulator with the random-goal
-driver (launch/collect.launch: seed 3, 1.5x real time, DRIVE s of sim time, no bag; the sim
+driver (launch/collect.launch: seed 8, 1.5x real time, DRIVE s of sim time, no bag; the sim
 writes the world's ground truth into a temporary folder). Checks: predictions for the camera
 images in the BEV frame and size; malformed estimates counted; ~pause stops the steps and
 ~resume restarts them; autosave; ~save writes a checkpoint that seg_train.load_segmenter
@@ -57,7 +57,7 @@ from ssma_learning.seg_train import confusion, load_segmenter, metrics_of, save_
 from ssma_learning.segmentation import MobileNetSegmenter, SegmentationConfig, images_to_tensor
 from ssma_msgs.msg import MobilityEstimate
 
-SEED, DRIVE, RTF = 3, 70.0, 1.5  # seed 3 drives over high- and medium-mobility patches in its first minute
+SEED, DRIVE, RTF = 8, 70.0, 1.5  # seed 8 drives over high- and medium-mobility patches in its first minute
 BEV = BevConfig()  # 128 x 128 cells of 5 cm: the default grid
 NODE = "/ssl"
 DIAG = "ssma_learning: ssl_node"

@@ -10,9 +10,9 @@ from test_segmentation import two_textures
 
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
-from ssma_learning.seg_train import class_weights, confusion, load_segmenter, metrics_of
+from ssma_learning.seg_train import class_weights, confusion, load_segmenter, metrics_of, weights_from_counts
 from ssma_learning.segmentation import FEATURE_BLOCKS, MobileNetSegmenter, SegmentationConfig, images_to_tensor
-from ssma_learning.ssl import SelfSupervisedTrainer, SslConfig, head_logits, weights_from_counts
+from ssma_learning.ssl import SelfSupervisedTrainer, SslConfig, head_logits
 
 
 @pytest.fixture(autouse=True, scope="module")

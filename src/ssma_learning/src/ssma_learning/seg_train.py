@@ -56,9 +56,14 @@ class SegCheckpointError(RuntimeError):
 
 def class_weights(masks: np.ndarray, num_classes: int = 3) -> torch.Tensor:
     """Inverse-frequency weights of the labeled pixels, mean 1 over the classes present (0 if absent)."""
-    counts = np.array([(masks == k).sum() for k in range(num_classes)], float)
+    return weights_from_counts(np.array([(masks == k).sum() for k in range(num_classes)], float))
+
+
+def weights_from_counts(counts: np.ndarray) -> torch.Tensor:
+    """:func:`class_weights` from per-class pixel counts."""
+    counts = np.asarray(counts, float)
     present = counts > 0
-    w = np.zeros(num_classes)
+    w = np.zeros(len(counts))
     w[present] = counts[present].sum() / counts[present]
     if present.any():
         w[present] /= w[present].mean()

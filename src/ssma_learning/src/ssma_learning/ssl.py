@@ -36,7 +36,7 @@ import torch
 
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
-from ssma_learning.seg_train import save_segmenter, segmentation_loss
+from ssma_learning.seg_train import save_segmenter, segmentation_loss, weights_from_counts
 from ssma_learning.segmentation import (
     CLASS_NAMES,
     FEATURE_BLOCKS,
@@ -77,18 +77,6 @@ class Features:
 
     def select(self, idx) -> Features:
         return Features(self.low[idx], self.high[idx], self.size)
-
-
-def weights_from_counts(counts: np.ndarray) -> torch.Tensor:
-    """``seg_train.class_weights`` from per-class pixel counts: inverse frequency, mean 1 over the
-    classes present, 0 for an absent class."""
-    counts = np.asarray(counts, float)
-    present = counts > 0
-    w = np.zeros(len(counts))
-    w[present] = counts[present].sum() / counts[present]
-    if present.any():
-        w[present] /= w[present].mean()
-    return torch.tensor(w, dtype=torch.float32)
 
 
 def head_logits(model: MobileNetSegmenter, feats: Features) -> torch.Tensor:
