@@ -27,7 +27,8 @@ def test_worlds_are_named_by_role_and_seed():
 def test_options_override_the_defaults_and_quick():
     assert parse() == PipelineConfig()
     quick = parse("--quick")
-    assert quick.duration == 60.0 and len(quick.worlds()) == 3
+    assert quick.duration == quick.ssl_duration == 60.0 and len(quick.worlds()) == 3
+    assert parse("--ssl-duration", "120").ssl_duration == 120.0 and PipelineConfig().ssl_duration == 600.0
     cfg = parse("--train-seeds", "3,4", "--eval-seeds", "9", "--ssl-seed", "8", "--jobs", "1", "--no-snapshots")
     assert (cfg.train_seeds, cfg.eval_seeds, cfg.ssl_seed, cfg.jobs, cfg.snapshots) == ((3, 4), (9,), 8, 1, False)
     assert parse("--quick", "--duration", "30").duration == 30.0
@@ -38,6 +39,8 @@ def test_a_world_seed_used_twice_is_refused():
         parse("--train-seeds", "3,4", "--eval-seeds", "4")
     with pytest.raises(ValueError, match="--duration"):
         parse("--duration", "0")
+    with pytest.raises(ValueError, match="--ssl-duration"):
+        parse("--ssl-duration", "-1")
     with pytest.raises(SystemExit):
         parse("--train-seeds", "a,b")
 

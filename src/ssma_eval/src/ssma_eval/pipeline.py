@@ -56,6 +56,9 @@ class PipelineConfig:
     ssl_seed: int = 21
     eval_seeds: tuple[int, ...] = (31, 32)
     duration: float = 300.0  #: s of sim time per world
+    #: s of sim time of the self-supervised drive (the head learns only the looks it drives
+    #: over: in 300 s runs 5 and 7 crossed little or no snow, low recall 50 and 82 %)
+    ssl_duration: float = 600.0
     #: real-time factor of the camera-less drives (unthrottled they outrun rosbag and the driver)
     proprio_real_time_factor: float = 12.0
     jobs: int = 2  #: collection runs at a time
@@ -83,6 +86,7 @@ QUICK = PipelineConfig(
     proprio_seeds=(),
     eval_seeds=(31,),
     duration=60.0,
+    ssl_duration=60.0,
     lstm_epochs=2,
     cnn_epochs=1,
     train_spacing=1.0,
@@ -153,7 +157,7 @@ class Stages:
             camera = not name.startswith("proprio-")
             scen = ScenarioConfig(
                 seed=seed,
-                duration=cfg.duration,
+                duration=cfg.ssl_duration if name.startswith("ssl-") else cfg.duration,
                 snapshots=snapshots,
                 camera=camera,
                 real_time_factor=0.0 if camera else cfg.proprio_real_time_factor,
@@ -437,7 +441,8 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
         f"{' (modified)' if summary.get('git_dirty') else ''}, {summary['wall_time_s']:.0f} s wall. "
         f"Worlds of {cfg['duration']:g} s of sim time each: train {list(cfg['train_seeds'])}, "
         f"camera-less LSTM training {list(cfg.get('proprio_seeds', []))}, "
-        f"self-supervised drive {cfg['ssl_seed']}, evaluation {list(cfg['eval_seeds'])} "
+        f"self-supervised drive {cfg['ssl_seed']} ({cfg.get('ssl_duration', cfg['duration']):g} s), "
+        f"evaluation {list(cfg['eval_seeds'])} "
         "(no model trains on an evaluation world). Paper values in parentheses.\n"
     )
     r.append("## Stages\n")
@@ -583,6 +588,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     d = PipelineConfig()
     parser.add_argument("--quick", action="store_true", help="smoke run: 3 worlds of 60 s, 1-2 epochs (minutes)")
     parser.add_argument("--duration", type=float, metavar="S", help=f"sim seconds per world (default {d.duration:g})")
+    parser.add_argument(
+        "--ssl-duration",
+        type=float,
+        metavar="S",
+        help=f"sim seconds of the self-supervised drive (default {d.ssl_duration:g})",
+    )
     parser.add_argument("--train-seeds", type=_seeds, metavar="A,B,..", help=f"default {d.train_seeds}")
     parser.add_argument(
         "--proprio-seeds", type=_seeds, metavar="A,B,..", help=f"camera-less LSTM worlds (default {d.proprio_seeds})"
@@ -601,6 +612,7 @@ def config_from_args(args: argparse.Namespace) -> PipelineConfig:
     config = QUICK if args.quick else PipelineConfig()
     changes = {
         "duration": args.duration,
+        "ssl_duration": args.ssl_duration,
         "train_seeds": args.train_seeds,
         "proprio_seeds": args.proprio_seeds,
         "ssl_seed": args.ssl_seed,
@@ -611,8 +623,8 @@ def config_from_args(args: argparse.Namespace) -> PipelineConfig:
     config = dataclasses.replace(config, **{k: v for k, v in changes.items() if v is not None})
     if args.no_snapshots:
         config = dataclasses.replace(config, snapshots=False)
-    if config.duration <= 0 or config.jobs < 1 or config.threads < 1:
-        raise ValueError("--duration must be > 0, --jobs and --threads >= 1")
+    if config.duration <= 0 or config.ssl_duration <= 0 or config.jobs < 1 or config.threads < 1:
+        raise ValueError("--duration and --ssl-duration must be > 0, --jobs and --threads >= 1")
     seeds = [s for _, s in config.worlds()]
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"a world seed is used twice ({seeds}): evaluation worlds must be unseen")
