@@ -24,6 +24,22 @@ def test_worlds_are_named_by_role_and_seed():
     assert cfg.worlds() == [("train-1", 1), ("train-2", 2), ("proprio-3", 3), ("ssl-5", 5), ("eval-7", 7)]
 
 
+def test_each_role_gets_its_collection_run():
+    cfg = PipelineConfig(duration=300.0, ssl_duration=600.0, proprio_real_time_factor=12.0)
+    runs = {name: cfg.scenario(name, seed) for name, seed in cfg.worlds()}
+    ssl, proprio, train, ev = runs["ssl-21"], runs["proprio-41"], runs["train-11"], runs["eval-31"]
+    assert (ssl.seed, ssl.duration, ssl.snapshots, ssl.camera) == (21, 600.0, True, True)
+    assert (proprio.duration, proprio.camera, proprio.snapshots, proprio.real_time_factor) == (
+        300.0,
+        False,
+        False,
+        12.0,
+    )
+    for run in (train, ev):
+        assert (run.duration, run.camera, run.snapshots, run.real_time_factor) == (300.0, True, False, 0.0)
+    assert not PipelineConfig(snapshots=False).scenario("ssl-21", 21).snapshots
+
+
 def test_options_override_the_defaults_and_quick():
     assert parse() == PipelineConfig()
     quick = parse("--quick")

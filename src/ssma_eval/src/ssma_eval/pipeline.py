@@ -72,6 +72,18 @@ class PipelineConfig:
     eval_spacing: float = 0.25  #: m driven between validation BEV frames
     seed: int = 0  #: seed of the learning stages
 
+    def scenario(self, name: str, seed: int) -> ScenarioConfig:
+        """The collection run of the world ``name`` (a role from :meth:`worlds`)."""
+        ssl = name.startswith("ssl-")
+        camera = not name.startswith("proprio-")
+        return ScenarioConfig(
+            seed=seed,
+            duration=self.ssl_duration if ssl else self.duration,
+            snapshots=self.snapshots and ssl,
+            camera=camera,
+            real_time_factor=0.0 if camera else self.proprio_real_time_factor,
+        )
+
     def worlds(self) -> list[tuple[str, int]]:
         return (
             [(f"train-{s}", s) for s in self.train_seeds]
@@ -153,16 +165,7 @@ class Stages:
         def one(name: str, seed: int) -> tuple[str, int, dict]:
             run_dir = self.world_dir(name)
             run_dir.mkdir(parents=True, exist_ok=True)
-            snapshots = cfg.snapshots and name.startswith("ssl-")
-            camera = not name.startswith("proprio-")
-            scen = ScenarioConfig(
-                seed=seed,
-                duration=cfg.ssl_duration if name.startswith("ssl-") else cfg.duration,
-                snapshots=snapshots,
-                camera=camera,
-                real_time_factor=0.0 if camera else cfg.proprio_real_time_factor,
-            )
-            code, summary = collect_run(scen, run_dir, show_progress=False, quiet=True)
+            code, summary = collect_run(cfg.scenario(name, seed), run_dir, show_progress=False, quiet=True)
             sim = summary.get("sim") or {}
             print(
                 f"ssma scenario: [collect] {name}: exit {code}, {sim.get('distance_m', 0):.0f} m driven, "
