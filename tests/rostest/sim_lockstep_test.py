@@ -42,19 +42,23 @@ class SimLockstepTest(unittest.TestCase):
         self.assertGreater(free_rate, 10.0)
         # A driver at 5 Hz of wall time: the sim never gets more than LOCKSTEP past the
         # newest stamp, so it runs at about LOCKSTEP x 5 = 0.5x real time.
-        ahead, t0 = [], None
+        # The first command reaches a simulator that is still running freely: it may be
+        # well past its stamp by then. Lockstep holds from the second one on.
+        ahead, stamps = [], []
         for _ in range(15):
             stamp = rospy.Time.now()
-            t0 = t0 if t0 is not None else stamp.to_sec()
+            stamps.append(stamp.to_sec())
             cmd = DriveCommand(mode=DriveCommand.SPEED, speed=0.5, direction=1)
             cmd.header.stamp = stamp
             pub.publish(cmd)
             time.sleep(0.2)
             ahead.append(sim_now() - stamp.to_sec())
-        span = sim_now() - t0
-        rospy.loginfo("lockstep: %.2f s of sim time in 3 s of wall time; ahead %s", span, [round(a, 2) for a in ahead])
+        span = sim_now() - stamps[1]
+        rospy.loginfo(
+            "lockstep: %.2f s of sim time in 2.8 s of wall time; ahead %s", span, [round(a, 2) for a in ahead]
+        )
         self.assertLess(max(ahead[1:]), LOCKSTEP + 0.02)
-        self.assertLess(span, 15 * (LOCKSTEP + 0.02) + 0.5)
+        self.assertLess(span, 14 * (LOCKSTEP + 0.02) + 0.5)
         # Commands stop: after TIMEOUT of wall time it runs freely again.
         time.sleep(TIMEOUT + 0.5)
         t1 = sim_now()
