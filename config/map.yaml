@@ -9,6 +9,7 @@ occupancy:                      # OctoMap sensor model for /vo/points
   clamp_min: 0.4                # free space saturates at first sight, so air prunes (memory)
   clamp_max: 0.97
   max_range: 15.0               # m; longer rays clear space up to here only
+  mark_unknown_free: false      # rays clear voxels the map holds, create none in unknown space (memory)
 
 fusion:
   class_prior: [0.3333333, 0.3333334, 0.3333333]   # P(low, medium, high) before any evidence

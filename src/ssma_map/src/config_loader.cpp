@@ -108,6 +108,7 @@ MapConfig loadMapConfig(const YAML::Node& root, const std::set<std::string>& oth
   o.number("clamp_min", &oc.clamp_min, 0.0001, 0.4999);
   o.number("clamp_max", &oc.clamp_max, 0.5001, 0.9999);
   o.number("max_range", &oc.max_range, -1.0, 1000.0);
+  o.boolean("mark_unknown_free", &oc.mark_unknown_free);
   o.rejectUnknown();
 
   YamlReader f(top.child("fusion"), "fusion");

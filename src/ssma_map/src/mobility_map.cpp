@@ -40,7 +40,7 @@ void MobilityMap::configureTree(MobilityOcTree& tree) const {
 InsertStats MobilityMap::insertPointCloud(const float* xyz, size_t n, size_t stride,
                                           const Eigen::Isometry3d& cloud_to_map, const Eigen::Vector3d& origin) {
   return integrator_.insert(*tree_, xyz, n, stride, cloud_to_map.cast<float>(), origin.cast<float>(),
-                            config_.occupancy.max_range);
+                            config_.occupancy.max_range, config_.occupancy.mark_unknown_free);
 }
 
 InsertStats MobilityMap::insertPointCloud(const std::vector<Eigen::Vector3f>& points, const Eigen::Vector3d& origin) {

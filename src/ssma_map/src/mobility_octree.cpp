@@ -140,6 +140,9 @@ void MobilityOcTree::applySorted(MobilityOcTreeNode* node, unsigned depth, bool 
     MobilityOcTreeNode* c;
     if (nodeChildExists(node, child)) {
       c = getNodeChild(node, child);
+    } else if (!op.creates(it, group_end)) {
+      it = group_end;
+      continue;
     } else {
       c = createNodeChild(node, child);
       child_created = true;
@@ -156,7 +159,10 @@ struct OccupancyOp {
   using Item = uint64_t;
   static constexpr bool kChangesEvidence = false;
   float hit, miss, lo, hi;
+  const Item* base = nullptr;      // first item of the batch
+  const uint32_t* hits = nullptr;  // hits[i]: hits among the first i items; null: misses create too
   unsigned child(Item v, unsigned depth) const { return mortonChild(v, depth, 1); }
+  bool creates(const Item* b, const Item* e) const { return !hits || hits[e - base] != hits[b - base]; }
   void leaf(MobilityOcTreeNode* n, Item v) const {
     const float x = n->getLogOdds() + ((v & 1u) ? hit : miss);
     n->setLogOdds(std::min(std::max(x, lo), hi));
@@ -177,6 +183,7 @@ struct EvidenceOp {
   EvidenceRule rule;
   float lo, hi;
   unsigned child(const Item& u, unsigned depth) const { return mortonChild(u.code, depth, 0); }
+  bool creates(const Item*, const Item*) const { return true; }
   bool unchanged(const MobilityOcTreeNode*, const Item*, const Item*) const { return false; }
   void leaf(MobilityOcTreeNode* n, const Item& u) const {
     const std::array<float, kNumClasses> old = n->evidence();
@@ -202,8 +209,18 @@ struct EvidenceOp {
 
 }  // namespace
 
-void MobilityOcTree::applyOccupancy(const std::vector<uint64_t>& sorted) {
+void MobilityOcTree::applyOccupancy(const std::vector<uint64_t>& sorted, bool misses_create) {
   if (sorted.empty()) return;
+  OccupancyOp op{prob_hit_log, prob_miss_log, clamping_thres_min, clamping_thres_max};
+  if (!misses_create) {
+    hit_prefix_.resize(sorted.size() + 1);
+    hit_prefix_[0] = 0;
+    for (size_t i = 0; i < sorted.size(); ++i)
+      hit_prefix_[i + 1] = hit_prefix_[i] + static_cast<uint32_t>(sorted[i] & 1u);
+    op.base = sorted.data();
+    op.hits = hit_prefix_.data();
+    if (!root && hit_prefix_.back() == 0) return;  // misses only, into an empty tree: nothing to lower
+  }
   bool created = false;
   if (!root) {
     root = new MobilityOcTreeNode();
@@ -211,7 +228,6 @@ void MobilityOcTree::applyOccupancy(const std::vector<uint64_t>& sorted) {
     size_changed = true;
     created = true;
   }
-  OccupancyOp op{prob_hit_log, prob_miss_log, clamping_thres_min, clamping_thres_max};
   applySorted(root, 0, created, sorted.data(), sorted.data() + sorted.size(), op);
 }
 

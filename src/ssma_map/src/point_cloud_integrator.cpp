@@ -139,7 +139,7 @@ void PointCloudIntegrator::traceRay(const MobilityOcTree& tree, const octomap::O
 
 InsertStats PointCloudIntegrator::insert(MobilityOcTree& tree, const float* xyz, size_t n, size_t stride,
                                          const Eigen::Isometry3f& to_map, const Eigen::Vector3f& origin_f,
-                                         double max_range) {
+                                         double max_range, bool mark_unknown_free) {
   InsertStats st;
   st.points = n;
   endpoints_.clear();
@@ -202,7 +202,7 @@ InsertStats PointCloudIntegrator::insert(MobilityOcTree& tree, const float* xyz,
   st.endpoints = endpoints_.items().size();
   st.occupied_voxels = occupied_.items().size();
   radixSort(updates_, scratch_, 49);
-  tree.applyOccupancy(updates_);
+  tree.applyOccupancy(updates_, mark_unknown_free);
   return st;
 }
 

@@ -217,8 +217,10 @@ TEST(MobilityMap, SaveLoadRoundTripsClassesAndOccupancy) {
   octomap::OcTree bt(0.1);
   ASSERT_TRUE(bt.readBinary(dir + "/sub/map.bt"));
   EXPECT_EQ(bt.size(), map.tree().size());
+  ASSERT_NE(bt.search(1.05, 1.05, 0.05), nullptr);
   EXPECT_TRUE(bt.isNodeOccupied(bt.search(1.05, 1.05, 0.05)));
-  EXPECT_FALSE(bt.isNodeOccupied(bt.search(1.05, 1.05, 1.05)));
+  // The default map leaves the air the rays crossed unknown (occupancy/mark_unknown_free).
+  EXPECT_EQ(bt.search(1.05, 1.05, 1.05), nullptr);
 
   // A corrupt file is refused with a reason and leaves the loaded map as it was.
   std::string bytes;

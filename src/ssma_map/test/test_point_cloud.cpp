@@ -58,6 +58,43 @@ TEST(PointCloudIntegrator, MatchesOctomapInsertPointCloudDiscretized) {
   }
 }
 
+// mark_unknown_free = false: a scan creates its endpoint voxels only; a later ray through a
+// voxel the tree holds lowers it exactly as OctoMap's model does, and memory drops.
+TEST(PointCloudIntegrator, WithoutMarkingUnknownFreeRaysOnlyClearKnownVoxels) {
+  MobilityOcTree tree(0.1), full(0.1);
+  PointCloudIntegrator integrator, full_integrator;
+  std::mt19937 rng(5);
+  const Eigen::Vector3f origin(0.0f, 0.0f, 1.0f);
+  // Rays that all end beyond the range (free space only) leave an empty tree empty.
+  const std::vector<Eigen::Vector3f> far = {{30.05f, 0.05f, 0.05f}, {0.05f, 30.05f, 0.05f}};
+  integrator.insert(tree, far[0].data(), far.size(), 3, Eigen::Isometry3f::Identity(), origin, 12.0, false);
+  EXPECT_EQ(tree.size(), 0u);
+  EXPECT_EQ(tree.getRoot(), nullptr);
+  const auto pts = groundCloud(rng, origin, 3000);
+  const InsertStats st =
+      integrator.insert(tree, pts[0].data(), pts.size(), 3, Eigen::Isometry3f::Identity(), origin, 12.0, false);
+  ASSERT_GT(st.free_voxels, 10 * st.occupied_voxels);  // the rays crossed much unknown space ...
+  size_t leaves = 0;
+  for (auto it = tree.begin_leafs(); it != tree.end_leafs(); ++it, ++leaves) EXPECT_TRUE(tree.isNodeOccupied(*it));
+  EXPECT_EQ(leaves, st.occupied_voxels);  // ... and created none of it
+
+  // A post 0.5 m ahead, then seen through from another side: its voxels are lowered by one miss.
+  const std::vector<Eigen::Vector3f> post = {{3.05f, 0.05f, 0.25f}, {3.05f, 0.05f, 0.35f}};
+  integrator.insert(tree, post[0].data(), post.size(), 3, Eigen::Isometry3f::Identity(), origin, 12.0, false);
+  const float before = tree.search(3.05, 0.05, 0.35)->getLogOdds();
+  const std::vector<Eigen::Vector3f> behind = {{6.05f, 0.05f, 0.15f}};  // the ray crosses the post at 0.35
+  const Eigen::Vector3f side(0.05f, 0.05f, 0.55f);
+  integrator.insert(tree, behind[0].data(), behind.size(), 3, Eigen::Isometry3f::Identity(), side, 12.0, false);
+  const MobilityOcTreeNode* n = tree.search(3.05, 0.05, 0.35);
+  ASSERT_NE(n, nullptr);
+  EXPECT_NEAR(n->getLogOdds(), std::max(before + octomap::logodds(tree.getProbMiss()), tree.getClampingThresMinLog()),
+              1e-5f);
+  EXPECT_EQ(tree.search(1.55, 0.05, 0.45), nullptr);  // air on that ray stays unknown
+
+  full_integrator.insert(full, pts[0].data(), pts.size(), 3, Eigen::Isometry3f::Identity(), origin, 12.0, true);
+  EXPECT_LT(2 * tree.memoryUsage(), full.memoryUsage());
+}
+
 TEST(PointCloudIntegrator, DropsNonFinitePointsAndCountsThem) {
   MobilityOcTree tree(0.1);
   PointCloudIntegrator integrator;

@@ -17,6 +17,14 @@ struct OccupancyConfig {
   double clamp_min = 0.4;
   double clamp_max = 0.97;  //!< upper clamping bound (OctoMap's default)
   double max_range = 15.0;  //!< m; longer rays mark free space up to this range only (<= 0: unlimited)
+  /// true: OctoMap's ray model, every voxel a ray passes becomes a (free) node. false: a ray
+  /// lowers the occupancy of voxels the tree already holds (so obstacles and ground that are
+  /// seen through are still cleared) and leaves unknown space unknown. No product of the
+  /// mobility layer reads free space (the grids read class evidence, which lives in the
+  /// occupied ground voxels), and the free voxels just above a surface are most of the tree:
+  /// false takes map_bench from 13.0 to 8.2 KB per mapped m^2. The .bt export then holds
+  /// occupied and cleared voxels only.
+  bool mark_unknown_free = false;
 };
 
 /// How class evidence is accumulated (see MobilityMap for the rules).

@@ -123,8 +123,10 @@ class MobilityOcTree : public octomap::OccupancyOcTreeBase<MobilityOcTreeNode> {
   std::istream& readData(std::istream& s) override;
 
   /// Applies occupancy updates: `sorted` holds (mortonCode << 1 | hit) sorted ascending,
-  /// each key at most once. Saturated pruned regions are not expanded.
-  void applyOccupancy(const std::vector<uint64_t>& sorted);
+  /// each key at most once. Saturated pruned regions are not expanded. With
+  /// `misses_create` false a miss only updates a voxel that exists (in a pruned node it
+  /// still expands it); a hit always creates its voxel.
+  void applyOccupancy(const std::vector<uint64_t>& sorted, bool misses_create = true);
   /// Applies class evidence under `rule`; `sorted` is ordered by code (updates of the same
   /// voxel are applied one after the other).
   void applyEvidence(const std::vector<EvidenceUpdate>& sorted, const EvidenceRule& rule);
@@ -147,6 +149,7 @@ class MobilityOcTree : public octomap::OccupancyOcTreeBase<MobilityOcTreeNode> {
   void finishInner(MobilityOcTreeNode* node, bool evidence_changed);
 
   unsigned evidence_tolerance_ = 2;
+  std::vector<uint32_t> hit_prefix_;
 
   /// Registers the type with AbstractOcTree once, so .ot files of it can be read by name.
   class StaticMemberInitializer {

@@ -80,7 +80,7 @@ struct InsertStats {
   size_t out_of_bounds = 0;      //!< outside the octree's key range, dropped
   size_t truncated = 0;          //!< endpoint voxels beyond max_range: free space up to the range only
   size_t endpoints = 0;          //!< distinct endpoint voxels after discretisation
-  size_t free_voxels = 0;        //!< distinct voxels updated as free
+  size_t free_voxels = 0;        //!< distinct voxels a ray passed (updated as free where they exist)
   size_t occupied_voxels = 0;    //!< distinct voxels updated as occupied
 };
 
@@ -89,9 +89,11 @@ class PointCloudIntegrator {
  public:
   /// Inserts `n` points whose x, y, z floats start every `stride` floats at `xyz`, given in a
   /// frame that `to_map` maps into the tree's frame; rays start at `origin` (tree frame).
-  /// `max_range` <= 0 means unlimited.
+  /// `max_range` <= 0 means unlimited. `mark_unknown_free`: true is OctoMap's model (rays
+  /// create free voxels in unknown space); false: rays only lower the occupancy of voxels the
+  /// tree already holds, so unknown space stays unknown (see OccupancyConfig).
   InsertStats insert(MobilityOcTree& tree, const float* xyz, size_t n, size_t stride, const Eigen::Isometry3f& to_map,
-                     const Eigen::Vector3f& origin, double max_range);
+                     const Eigen::Vector3f& origin, double max_range, bool mark_unknown_free = true);
 
  private:
   void traceRay(const MobilityOcTree& tree, const octomap::OcTreeKey& from, const Eigen::Vector3f& origin,

@@ -8,6 +8,7 @@
 // and proprioceptive evidence. Memory is OcTree::memoryUsage() per square metre.
 //
 // Usage: map_bench [--config config/map.yaml] [--scans N] [--points N] [--spacing M] [--baseline]
+//                  [--mark-unknown-free]   (OctoMap's free-space model instead of the config's)
 #include <octomap/OcTree.h>
 
 #include <chrono>
@@ -89,7 +90,7 @@ int main(int argc, char** argv) {
   std::string config_path;
   int scans = 300, points = 8000;
   double spacing = 0.5;
-  bool baseline = false;
+  bool baseline = false, mark_unknown_free = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -109,8 +110,12 @@ int main(int argc, char** argv) {
       spacing = std::stod(next());
     else if (a == "--baseline")
       baseline = true;
+    else if (a == "--mark-unknown-free")
+      mark_unknown_free = true;
     else {
-      std::fprintf(stderr, "usage: map_bench [--config FILE] [--scans N] [--points N] [--spacing M] [--baseline]\n");
+      std::fprintf(stderr,
+                   "usage: map_bench [--config FILE] [--scans N] [--points N] [--spacing M] [--baseline] "
+                   "[--mark-unknown-free]\n");
       return 2;
     }
   }
@@ -124,6 +129,8 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+
+  if (mark_unknown_free) config.occupancy.mark_unknown_free = true;
 
   // Inputs are made up front so that only the map is timed.
   std::mt19937 rng(7);
@@ -213,6 +220,7 @@ int main(int argc, char** argv) {
   }
 
   std::printf("{\n");
+  std::printf("  \"mark_unknown_free\": %s,\n", config.occupancy.mark_unknown_free ? "true" : "false");
   std::printf("  \"resolution\": %g,\n  \"scans\": %d,\n  \"points_per_scan\": %d,\n", config.resolution, scans,
               points);
   std::printf("  \"points\": %zu,\n  \"finite_points\": %zu,\n", total_points, finite_points);
