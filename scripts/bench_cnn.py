@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """Speed of the visual pipeline per camera frame on ONE torch thread: BEV warp (cv2.remap)
-plus MobileNetV2 segmentation (eval, no_grad, batch 1), as visual_node runs it.
+plus MobileNetV2 segmentation (eval, no_grad, batch 1), as visual_node runs it
+(``MobileNetSegmenter.probabilities``: the mean of the BEV's and its mirror's softmax, two
+forward passes; ``--no-mirror``: one, as ``~mirror_average: false``).
 
 Prints JSON: median and 90th percentile ms of warp, inference and their sum at the default
 BEV (BevConfig: 128x128 cells at 0.05 m) and at the paper's 500x500 input. The camera is
 the simulator's (320x240, 60 degrees horizontal field of view, config/sensors.yaml),
 pitched down 20 degrees. Target: warp + inference <= 20 ms at the default size.
 
-    scripts/bench_cnn.py [--calls 50] [--width-mult 0.5]
+    scripts/bench_cnn.py [--calls 50] [--width-mult 0.5] [--no-mirror]
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ def camera(width: int = 320, height: int = 240, hfov_deg: float = 60.0, pitch_de
     return K, T, (width, height)
 
 
-def bench(model: MobileNetSegmenter, config: BevConfig, calls: int) -> dict:
+def bench(model: MobileNetSegmenter, config: BevConfig, calls: int, mirror: bool) -> dict:
     K, T, size = camera()
     projector = BevProjector(K, T, size, config, ground_z=-0.17)
     image = np.random.default_rng(0).integers(0, 255, (size[1], size[0], 3), dtype=np.uint8)
@@ -49,7 +51,7 @@ def bench(model: MobileNetSegmenter, config: BevConfig, calls: int) -> dict:
             t0 = time.perf_counter()
             bev, _ = projector.project(image)
             t1 = time.perf_counter()
-            model(images_to_tensor(bev[None])).softmax(dim=1).numpy()
+            model.probabilities(images_to_tensor(bev[None]), mirror).numpy()
             t2 = time.perf_counter()
             if i >= 5:
                 warp.append((t1 - t0) * 1e3)
@@ -72,7 +74,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument("--calls", type=int, default=50)
     parser.add_argument("--width-mult", type=float, default=0.5)
+    parser.add_argument("--no-mirror", action="store_true", help="one forward pass (~mirror_average: false)")
     args = parser.parse_args()
+    mirror = not args.no_mirror
     torch.set_num_threads(1)
     torch.manual_seed(0)
     model = MobileNetSegmenter(SegmentationConfig(width_mult=args.width_mult)).eval()
@@ -81,8 +85,9 @@ def main() -> int:
     results = {
         "threads": torch.get_num_threads(),
         "width_mult": args.width_mult,
-        "default": bench(model, default, args.calls),
-        "paper_500": bench(model, paper, max(5, args.calls // 5)),
+        "mirror_average": mirror,
+        "default": bench(model, default, args.calls, mirror),
+        "paper_500": bench(model, paper, max(5, args.calls // 5), mirror),
     }
     results["default_meets_20ms"] = results["default"]["total"]["median_ms"] <= 20.0
     print(json.dumps(results, indent=2))

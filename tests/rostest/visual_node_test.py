@@ -17,7 +17,7 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from ssma_learning.bev import BevConfig, BevProjector
 from ssma_learning.ros.bag_source import transform_matrix
-from ssma_learning.seg_train import save_segmenter
+from ssma_learning.seg_train import load_segmenter, save_segmenter
 from ssma_learning.segmentation import MobileNetSegmenter, SegmentationConfig
 
 W, H, F = 320, 240, 200.0
@@ -142,6 +142,11 @@ class VisualNodeTest(unittest.TestCase):
         np.testing.assert_allclose(p[valid].sum(-1), 1.0, atol=1e-4)
         self.assertTrue(np.isnan(p[~valid]).all())
         np.testing.assert_array_equal(p[valid].argmax(-1), classes[valid])
+        # The probabilities are the checkpoint's on the published BEV, averaged with its mirror.
+        model = load_segmenter(self.ckpt).model
+        bev_img = np.frombuffer(bev.data, np.uint8).reshape(64, 64, 3)
+        np.testing.assert_allclose(p[valid], model.predict_proba(bev_img, mirror=True)[valid], atol=1e-5)
+        self.assertGreater(np.abs(p[valid] - model.predict_proba(bev_img, mirror=False)[valid]).max(), 1e-4)
 
     def test_3_wrong_encoding_is_counted_and_the_node_lives(self):
         for _ in range(3):
@@ -187,6 +192,21 @@ class VisualNodeTest(unittest.TestCase):
         )
         self.assertNotEqual(proc.returncode, 0)
         self.assertIn("bev/resolution", proc.stdout + proc.stderr)
+        proc = subprocess.run(
+            [
+                "rosrun",
+                "ssma_learning",
+                "visual_node.py",
+                "__name:=bad_visual3",
+                f"_checkpoint:={self.ckpt}",
+                "_mirror_average:=sometimes",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        self.assertNotEqual(proc.returncode, 0)
+        self.assertIn("mirror_average", proc.stdout + proc.stderr)
 
 
 if __name__ == "__main__":

@@ -69,6 +69,23 @@ def test_output_has_the_input_size_and_three_classes():
     np.testing.assert_allclose(p.sum(-1), 1.0, atol=1e-5)
 
 
+def test_mirror_average_is_the_mean_of_both_views_and_mirror_symmetric():
+    torch.manual_seed(1)
+    model = MobileNetSegmenter().eval()
+    x = torch.rand(2, 3, 64, 48)
+    with torch.no_grad():
+        plain = model.probabilities(x, mirror=False)
+        both = model.probabilities(x, mirror=True)
+        torch.testing.assert_close(plain, model(x).softmax(1))
+        torch.testing.assert_close(both, 0.5 * (plain + model(x.flip(-1)).softmax(1).flip(-1)))
+        # Averaged, a mirrored image gets exactly the mirrored prediction; one view alone does not.
+        torch.testing.assert_close(model.probabilities(x.flip(-1), mirror=True), both.flip(-1))
+        assert not torch.allclose(model.probabilities(x.flip(-1), mirror=False), plain.flip(-1), atol=1e-4)
+    img = (x[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
+    np.testing.assert_allclose(model.predict_proba(img, mirror=False).sum(-1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(model.predict_proba(img[:, ::-1]), model.predict_proba(img)[:, ::-1], atol=1e-5)
+
+
 @pytest.mark.parametrize("n", [0, 3, FEATURE_BLOCKS])
 def test_freeze_leaves_exactly_the_first_blocks_without_grad(n):
     model = MobileNetSegmenter(SegmentationConfig(freeze_blocks=n)).train()

@@ -107,7 +107,10 @@ def test_training_moves_the_head_and_never_the_extractor():
 
 def test_head_learns_two_textures_from_partial_masks():
     torch.manual_seed(0)
-    trainer = SelfSupervisedTrainer(extractor(), SslConfig(steps_per_frame=4, lr=3e-3))
+    # The trained head itself (no moving average): this random extractor's features vary by
+    # ~1e-7, so BatchNorm statistics converge from their initial 1.0 only within the last
+    # steps, and an average over the recent ones still holds them (real features vary by ~1).
+    trainer = SelfSupervisedTrainer(extractor(), SslConfig(steps_per_frame=4, lr=3e-3, ema_decay=0.0))
     images, masks = two_textures(40, seed=4)
     for img, m in zip(images, strips(masks), strict=True):
         trainer.add(img, m)
@@ -118,6 +121,43 @@ def test_head_learns_two_textures_from_partial_masks():
     # Labels only near the border, yet the whole of each side is classified: IGNORE did not mean "class".
     assert after["classes"]["low"]["recall"] > 90 and after["classes"]["high"]["recall"] > 90
     assert after["mean_recall"] > before["mean_recall"] + 20
+
+
+def test_ema_head_is_the_step_by_step_average_and_is_what_predicts_and_saves(tmp_path):
+    decay = 0.55
+    trainer = SelfSupervisedTrainer(extractor(dropout=0.0), SslConfig(steps_per_frame=1, ema_decay=decay, flip=False))
+    images, masks = two_textures(5, seed=6)
+    head = [k for k, _ in trainer.model.named_parameters() if not k.startswith("features.")]
+    expected = None
+    for n, (img, m) in enumerate(zip(images, masks, strict=True)):
+        trainer.add(img, m)
+        trainer.step()
+        now = {k: v.detach().clone() for k, v in trainer.model.named_parameters()}
+        # The first step copies the head; the n-th later one moves the average by 1 - d,
+        # d = min(decay, n / (n + 3)): 0.25, 0.4, 0.5, then the decay.
+        d = min(decay, n / (n + 3))
+        expected = now if expected is None else {k: d * expected[k] + (1 - d) * now[k] for k in now}
+    avg = dict(trainer.output_model.named_parameters())
+    for k in head:
+        torch.testing.assert_close(avg[k], expected[k], atol=1e-6, rtol=1e-5)
+    assert not all(torch.equal(avg[k], trainer.model.state_dict()[k]) for k in head)
+    # The extractor (weights and BatchNorm statistics) is the same in both.
+    for k, v in trainer.model.features.state_dict().items():
+        assert torch.equal(trainer.output_model.features.state_dict()[k], v)
+    # Predictions (the mean of both mirror views, as MobileNetSegmenter.probabilities) and the
+    # checkpoint come from the average.
+    with torch.no_grad():
+        x = images_to_tensor(images)
+        ours = trainer.output_model.eval().probabilities(x, mirror=True).argmax(1).numpy()
+        theirs = trainer.output_model.probabilities(x, mirror=False).argmax(1).numpy()
+    np.testing.assert_array_equal(trainer.predict(images), ours)
+    np.testing.assert_array_equal(trainer.predict(images, mirror=False), theirs)
+    np.testing.assert_array_equal(trainer.predict(images[:, :, ::-1]), ours[:, :, ::-1])
+    loaded = load_segmenter(trainer.save(tmp_path / "ema.pt", BevConfig(length=5.12, width=5.12)))
+    for k in head:
+        assert torch.equal(dict(loaded.model.named_parameters())[k], avg[k])
+    with pytest.raises(ValueError, match="ema_decay"):
+        SslConfig(ema_decay=1.0)
 
 
 def test_checkpoint_round_trip_through_load_segmenter(tmp_path):
@@ -135,7 +175,7 @@ def test_checkpoint_round_trip_through_load_segmenter(tmp_path):
     assert loaded.model.config.freeze_blocks == FEATURE_BLOCKS
     with torch.no_grad():
         theirs = loaded.model(images_to_tensor(images))
-        ours = trainer.model.eval()(images_to_tensor(images))
+        ours = trainer.output_model.eval()(images_to_tensor(images))  # the averaged head is saved
     torch.testing.assert_close(theirs, ours)
 
 

@@ -104,7 +104,7 @@ def bev_probabilities(model, bevs: np.ndarray, valid: np.ndarray) -> np.ndarray:
     from ssma_learning.segmentation import images_to_tensor
 
     with torch.no_grad():
-        probs = model(images_to_tensor(bevs)).softmax(dim=1).permute(0, 2, 3, 1).numpy()
+        probs = model.probabilities(images_to_tensor(bevs)).permute(0, 2, 3, 1).numpy()
     probs = np.ascontiguousarray(probs, dtype="<f4")
     probs[~valid] = np.nan
     return probs

@@ -493,8 +493,11 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
             "against the ground-truth class (full) or the weak annotation (weak) under the vehicle's "
             "footprint at the estimate's time (see `ssma score-lstm --help`).\n"
             "- *Combined self-supervised*: the head trained online during the self-supervised drive "
-            "from LSTM labels projected with their delay (frozen extractor of the supervised CNN), on "
-            "the same evaluation BEVs and masks as the supervised CNN.\n"
+            "from LSTM labels projected with their delay (frozen extractor of the supervised CNN; the "
+            "moving average of its weights at the end of the drive), on the same evaluation BEVs and "
+            "masks as the supervised CNN.\n"
+            "- Both CNNs predict each BEV as the mean of its softmax and its mirror image's, mirrored "
+            "back (as visual_node does).\n"
         )
     else:
         r.append("Not produced (see the cnn, ssl and lstm-score stages).\n")

@@ -24,7 +24,13 @@ from tqdm import tqdm
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
 from ssma_learning.checkpoint import read_payload, write_payload
-from ssma_learning.segmentation import CLASS_NAMES, MobileNetSegmenter, SegmentationConfig, images_to_tensor
+from ssma_learning.segmentation import (
+    CLASS_NAMES,
+    MIRROR_AVERAGE,
+    MobileNetSegmenter,
+    SegmentationConfig,
+    images_to_tensor,
+)
 
 FORMAT = "ssma_learning.segmentation/1"
 #: Fig. 19: red low, yellow medium, green high (RGB); invalid cells grey.
@@ -106,13 +112,16 @@ def metrics_of(cm: np.ndarray, names=CLASS_NAMES) -> dict:
     }
 
 
-def predict(model: MobileNetSegmenter, images: np.ndarray, batch_size: int = 16) -> np.ndarray:
-    """Class ids (N, H, W) uint8 of uint8 RGB images (N, H, W, 3)."""
+def predict(
+    model: MobileNetSegmenter, images: np.ndarray, batch_size: int = 16, mirror: bool = MIRROR_AVERAGE
+) -> np.ndarray:
+    """Class ids (N, H, W) uint8 of uint8 RGB images (N, H, W, 3) (``MobileNetSegmenter.probabilities``)."""
     model.eval()
     out = []
     with torch.no_grad():
         for i in range(0, len(images), batch_size):
-            out.append(model(images_to_tensor(images[i : i + batch_size])).argmax(1).to(torch.uint8).numpy())
+            p = model.probabilities(images_to_tensor(images[i : i + batch_size]), mirror)
+            out.append(p.argmax(1).to(torch.uint8).numpy())
     return np.concatenate(out) if out else np.zeros((0,) + images.shape[1:3], np.uint8)
 
 
@@ -129,16 +138,19 @@ def evaluate_masks(
     masks: dict[str, np.ndarray],
     weights: torch.Tensor,
     batch_size: int = 16,
+    mirror: bool = MIRROR_AVERAGE,
 ) -> dict[str, tuple[float, np.ndarray]]:
     """name -> (mean loss over batches, confusion matrix) of several mask sets of the same
-    images, with one forward pass per batch."""
+    images, with one forward pass per batch (two with ``mirror``: the confusion is of
+    ``MobileNetSegmenter.probabilities``, the loss of the image's own logits)."""
     model.eval()
     losses = {k: [] for k in masks}
     cms = {k: np.zeros((3, 3), np.int64) for k in masks}
     with torch.no_grad():
         for i in range(0, len(images), batch_size):
-            logits = model(images_to_tensor(images[i : i + batch_size]))
-            pred = logits.argmax(1).numpy()
+            x = images_to_tensor(images[i : i + batch_size])
+            logits = model(x)
+            pred = model.probabilities(x, mirror, logits=logits).argmax(1).numpy()
             for k, m in masks.items():
                 losses[k].append(float(segmentation_loss(logits, torch.from_numpy(m[i : i + batch_size]), weights)))
                 cms[k] += confusion(pred, m[i : i + batch_size])
@@ -209,7 +221,7 @@ def train_segmenter(
         history["train_loss"].append(total / max(n, 1))
         postfix = {"train": f"{history['train_loss'][-1]:.3f}"}
         for vi, masks_by_name in curve_sets:
-            for name, (loss, _) in evaluate_masks(model, vi, masks_by_name, weights).items():
+            for name, (loss, _) in evaluate_masks(model, vi, masks_by_name, weights, mirror=False).items():
                 history["val_loss"][name].append(loss)
                 postfix[name] = f"{loss:.3f}"
         bar.set_postfix(postfix)

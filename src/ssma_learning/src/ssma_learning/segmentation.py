@@ -14,6 +14,13 @@ input size:
 Input: float RGB in [0, 1], (B, 3, H, W); the ImageNet mean/std normalisation happens
 inside the module so callers (trainer, node) cannot disagree on it. Invalid BEV pixels
 are zeros in the image: the model sees them, the loss ignores them (IGNORE labels).
+
+Predictions (``probabilities``; visual_node, the evaluations, the map's estimates) average
+the softmax of the BEV and of its left-right mirror, mirrored back (``MIRROR_AVERAGE``):
+left and right mean nothing for terrain, training already mirrors its frames, and the
+mean of the two views is steadier than either (measured on the scenario's evaluation
+worlds: +0.1 point of mean recall for the supervised CNN, +0.2-0.5 for the
+self-supervised head) at twice the inference cost (~9 ms a 128x128 BEV on one core).
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 SKIP_BLOCKS = 4  #: features[:4] end at stride 4: the skip branch
 FEATURE_BLOCKS = 14  #: features[:14] end at stride 16 (block 14 is the next stride-2 block)
+MIRROR_AVERAGE = True  #: predictions average the BEV and its left-right mirror (see above)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,14 +136,25 @@ class MobileNetSegmenter(nn.Module):
         y = self.classifier(self.dropout(y))
         return F.interpolate(y, size=tuple(size), mode="bilinear", align_corners=False)
 
-    def predict_proba(self, images: np.ndarray) -> np.ndarray:
+    def probabilities(
+        self, x: torch.Tensor, mirror: bool = MIRROR_AVERAGE, logits: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Softmax (B, C, H, W) of images ``x`` (B, 3, H, W); with ``mirror`` the mean of it and of
+        the mirrored image's softmax, mirrored back. ``logits``: ``self(x)`` when the caller has
+        it already. Call in eval mode, under no_grad."""
+        p = (self(x) if logits is None else logits).softmax(dim=1)
+        if mirror:
+            p = 0.5 * (p + self(x.flip(-1)).softmax(dim=1).flip(-1))
+        return p
+
+    def predict_proba(self, images: np.ndarray, mirror: bool = MIRROR_AVERAGE) -> np.ndarray:
         """Softmax probabilities (N, H, W, C) float32 of uint8 RGB images (N, H, W, 3) or one (H, W, 3)."""
         single = images.ndim == 3
         x = images_to_tensor(images[None] if single else images)
         was_training = self.training
         self.eval()
         with torch.no_grad():
-            p = self(x).softmax(dim=1).permute(0, 2, 3, 1).contiguous().numpy()
+            p = self.probabilities(x, mirror).permute(0, 2, 3, 1).contiguous().numpy()
         self.train(was_training)
         return p[0] if single else p
 

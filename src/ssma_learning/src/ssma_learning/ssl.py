@@ -19,6 +19,16 @@ extractor. Here:
 - Loss: eq. 23, class-weighted cross-entropy over labeled pixels only
   (``seg_train.segmentation_loss``), with the weights of ``seg_train.class_weights``
   computed from the label counts of the frames in the buffer.
+- With ``ema_decay`` > 0 the head that predicts and is saved is an exponential moving
+  average of the trained head's weights, updated after every Adam step
+  (``torch.optim.swa_utils.AveragedModel``). The online head's recall on worlds it never
+  saw swings by 1-2 points from one evaluation to the next as the newest frames pull it
+  about; the average keeps what the last ~2000 steps (~250 frames) agree on. The decay at
+  the n-th update is min(ema_decay, n / (n + 3)), so the average spans at most about the
+  last third of the steps so far: early in a drive it follows the head closely and the
+  first, untrained heads fade out of it. The head's BatchNorm statistics are averaged
+  the same way (``use_buffers``); measured on run 9's drive, copying the trained head's
+  statistics instead cost 0.4 points of mean recall.
 - The result is an ordinary ``MobileNetSegmenter`` (all feature blocks frozen): saved
   atomically by ``seg_train.save_segmenter``, loaded by ``load_segmenter`` and
   visual_node like a supervised one.
@@ -33,6 +43,7 @@ import pathlib
 
 import numpy as np
 import torch
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
@@ -40,6 +51,7 @@ from ssma_learning.seg_train import save_segmenter, segmentation_loss, weights_f
 from ssma_learning.segmentation import (
     CLASS_NAMES,
     FEATURE_BLOCKS,
+    MIRROR_AVERAGE,
     SKIP_BLOCKS,
     MobileNetSegmenter,
     images_to_tensor,
@@ -57,11 +69,14 @@ class SslConfig:
     weight_decay: float = 1e-5
     flip: bool = True  #: also cache (and train on) the mirrored frame
     half_features: bool = True  #: cache features as float16 (half the memory; logits differ by ~1e-3)
+    ema_decay: float = 0.9995  #: per Adam step; > 0: predictions and checkpoints use the averaged head
     seed: int = 0
 
     def __post_init__(self):
         if self.buffer_size < 1 or self.batch_size < 1 or self.steps_per_frame < 0 or self.lr <= 0:
             raise ValueError("buffer_size and batch_size must be >= 1, steps_per_frame >= 0, lr > 0")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in [0, 1), not {self.ema_decay}")
 
 
 @dataclasses.dataclass
@@ -91,6 +106,16 @@ class _Item:
     counts: np.ndarray  #: labeled pixels per class
 
 
+def warm_ema(decay: float):
+    """AveragedModel's multi_avg_fn: an EMA whose decay at the n-th update is min(decay, n / (n + 3))."""
+
+    def update(ema_params, model_params, n) -> None:
+        k = float(n)
+        get_ema_multi_avg_fn(min(decay, k / (k + 3.0)))(ema_params, model_params, n)
+
+    return update
+
+
 class SelfSupervisedTrainer:
     """A fresh head over ``extractor``'s frozen feature blocks, trained online on partial masks."""
 
@@ -112,6 +137,19 @@ class SelfSupervisedTrainer:
         self._owed = 0
         self._gen = torch.Generator().manual_seed(cfg.seed)
         self._dtype = torch.float16 if cfg.half_features else torch.float32
+        self.average: AveragedModel | None = None
+        self.reset_average()
+
+    def reset_average(self) -> None:
+        """Restarts the moving average from the current head (after a load replaced it)."""
+        if self.config.ema_decay > 0:
+            self.average = AveragedModel(self.model, multi_avg_fn=warm_ema(self.config.ema_decay), use_buffers=True)
+            self.average.module.eval()
+
+    @property
+    def output_model(self) -> MobileNetSegmenter:
+        """The segmenter that predicts and is saved: the averaged head with ``ema_decay``, else the trained one."""
+        return self.average.module if self.average is not None else self.model
 
     @torch.no_grad()
     def encode(self, images: np.ndarray, batch_size: int = 32) -> Features:
@@ -174,6 +212,8 @@ class SelfSupervisedTrainer:
             self.opt.zero_grad()
             loss.backward()
             self.opt.step()
+            if self.average is not None:
+                self.average.update_parameters(self.model)
             losses.append(loss.item())
             self.steps += 1
         self._owed = 0
@@ -181,20 +221,26 @@ class SelfSupervisedTrainer:
         return float(np.mean(losses))
 
     @torch.no_grad()
-    def predict_features(self, feats: Features, batch_size: int = 32) -> np.ndarray:
-        """Class ids (N, H, W) uint8 of cached features, with the current head."""
-        self.model.eval()
-        out = [
-            head_logits(self.model, feats.select(slice(i, i + batch_size))).argmax(1).to(torch.uint8).numpy()
-            for i in range(0, len(feats), batch_size)
-        ]
+    def predict_features(self, feats: Features, batch_size: int = 32, mirrored: Features | None = None) -> np.ndarray:
+        """Class ids (N, H, W) uint8 of cached features, with the current (output) head. With
+        ``mirrored`` (the features of the mirrored images) the softmax is the mean of both views,
+        as ``MobileNetSegmenter.probabilities`` with ``mirror``."""
+        model = self.output_model.eval()
+        out = []
+        for i in range(0, len(feats), batch_size):
+            part = slice(i, i + batch_size)
+            p = head_logits(model, feats.select(part)).softmax(1)
+            if mirrored is not None:
+                p = 0.5 * (p + head_logits(model, mirrored.select(part)).softmax(1).flip(-1))
+            out.append(p.argmax(1).to(torch.uint8).numpy())
         return np.concatenate(out) if out else np.zeros((0, *feats.size), np.uint8)
 
-    def predict(self, images: np.ndarray) -> np.ndarray:
+    def predict(self, images: np.ndarray, mirror: bool = MIRROR_AVERAGE) -> np.ndarray:
         """Class ids (N, H, W) uint8 of uint8 RGB images (N, H, W, 3), with the current head."""
-        return self.predict_features(self.encode(images))
+        mirrored = self.encode(np.ascontiguousarray(images[:, :, ::-1])) if mirror else None
+        return self.predict_features(self.encode(images), mirrored=mirrored)
 
     def save(self, path: str | os.PathLike, bev: BevConfig, meta: dict | None = None) -> pathlib.Path:
         """The current segmenter (extractor + head) as a train-cnn checkpoint, written atomically."""
         info = {"self_supervised": True, "frames": self.frames_seen, "steps": self.steps, **(meta or {})}
-        return save_segmenter(path, self.model, bev, CLASS_NAMES[: self.num_classes], meta=info)
+        return save_segmenter(path, self.output_model, bev, CLASS_NAMES[: self.num_classes], meta=info)

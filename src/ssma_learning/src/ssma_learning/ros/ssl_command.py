@@ -35,6 +35,7 @@ import time
 import numpy as np
 
 from ssma_learning.bev_labels import IGNORE
+from ssma_learning.segmentation import MIRROR_AVERAGE
 from ssma_learning.ssl import SslConfig
 
 #: minutes_to_90pct: the first curve point reaching this share of the final mean recall
@@ -60,6 +61,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--steps-per-frame", type=int, default=SslConfig.steps_per_frame, metavar="N", help="Adam steps per frame"
     )
     parser.add_argument("--lr", type=float, default=SslConfig.lr, help="head learning rate (Adam)")
+    parser.add_argument(
+        "--ema-decay",
+        type=float,
+        default=SslConfig.ema_decay,
+        metavar="D",
+        help=f"per step; > 0: predict with and save a moving average of the head (default {SslConfig.ema_decay})",
+    )
     parser.add_argument("--ground-z", type=float, default=-0.17, help="flat ground's z in base_link (m)")
     parser.add_argument(
         "--odom-topic", default="/ground_truth/odom", help="nav_msgs/Odometry of the poses (e.g. /vo/odom)"
@@ -297,7 +305,13 @@ def run(args: argparse.Namespace) -> int:
         estimator = make_estimator(args.lstm)
         K, size, T = read_camera_geometry(bag)
         val = _load_val(args.val, bev)
-        cfg = SslConfig(buffer_size=args.buffer, steps_per_frame=args.steps_per_frame, lr=args.lr, seed=args.seed)
+        cfg = SslConfig(
+            buffer_size=args.buffer,
+            steps_per_frame=args.steps_per_frame,
+            lr=args.lr,
+            ema_decay=args.ema_decay,
+            seed=args.seed,
+        )
     except (SegCheckpointError, CheckpointError, BagReadError, OSError, ValueError, KeyError) as err:
         print(f"ssma train-ssl: {err}", file=sys.stderr)
         return 2
@@ -315,6 +329,8 @@ def run(args: argparse.Namespace) -> int:
     selector = FrameSelector(args.spacing, args.turn)
     stats = LabelStats(gt, bev)
     val_feats = trainer.encode(val["images"])
+    # The features of the mirrored frames too: predictions average both views (MIRROR_AVERAGE).
+    val_mirrored = trainer.encode(np.ascontiguousarray(val["images"][:, :, ::-1])) if MIRROR_AVERAGE else None
     meta = {
         "run": str(args.run_dir),
         "lstm": str(args.lstm),
@@ -333,7 +349,7 @@ def run(args: argparse.Namespace) -> int:
     distance, last_xy = 0.0, None
 
     def evaluate(now):
-        pred = trainer.predict_features(val_feats)
+        pred = trainer.predict_features(val_feats, mirrored=val_mirrored)
         cms = {k: confusion(pred, val[k]) for k in ("full", "weak")}
         rec = {k: _recalls(cm) for k, cm in cms.items()}
         curve.append(
@@ -362,7 +378,15 @@ def run(args: argparse.Namespace) -> int:
         trainer.step()
 
     args.out.mkdir(parents=True, exist_ok=True)
-    bar = tqdm(desc="train-ssl", unit="sim s", file=sys.stderr, disable=args.no_progress, total=None)
+    # In a log file (no terminal) the bar is written every 15 s, not on every update.
+    bar = tqdm(
+        desc="train-ssl",
+        unit="sim s",
+        file=sys.stderr,
+        disable=args.no_progress,
+        total=None,
+        mininterval=1.0 if sys.stderr.isatty() else 15.0,
+    )
     next_eval = None
     try:
         for kind, t, value in replay_drive(bag, estimator, args.rate, odom_topic=args.odom_topic):
@@ -396,7 +420,7 @@ def run(args: argparse.Namespace) -> int:
                 next_eval += args.eval_every
             if t_last is None or t - t_last >= 1.0:
                 bar.update(round(t - (t_last if t_last is not None else t_start)))
-                bar.set_postfix(frames=trainer.frames_seen, pending=len(labeler.pending))
+                bar.set_postfix(frames=trainer.frames_seen, pending=len(labeler.pending), refresh=False)
                 t_last = t
     except BagReadError as err:
         print(f"ssma train-ssl: {err}", file=sys.stderr)

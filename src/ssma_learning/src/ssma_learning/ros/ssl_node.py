@@ -63,7 +63,7 @@ from ssma_learning.label_projection import FrameLabeler, PoseHistory, Projection
 from ssma_learning.ros.ssl_command import FrameSelector, yaw_of
 from ssma_learning.ros.visual_node import SKIP_REASONS, ParamError, VisualNode, bev_config_from_params
 from ssma_learning.seg_train import SegCheckpointError, load_segmenter
-from ssma_learning.segmentation import CLASS_NAMES
+from ssma_learning.segmentation import CLASS_NAMES, MIRROR_AVERAGE
 from ssma_learning.ssl import SelfSupervisedTrainer, SslConfig
 from ssma_msgs.msg import MobilityEstimate
 
@@ -89,6 +89,7 @@ class SslNodeConfig:
     max_window: float = 10.0  #: s, longest estimate window accepted
     train_budget: float = 0.5  #: share of one core the training thread may use (CPU time)
     train_queue: int = 32  #: labeled frames waiting for training at most (frames retire in bursts)
+    mirror_average: bool = MIRROR_AVERAGE  #: as visual_node's ~mirror_average
 
     def __post_init__(self):
         for name in ("pose_rate", "spacing", "turn", "max_window", "autosave_period", "ground_z"):
@@ -151,7 +152,7 @@ class SslNode(VisualNode):
         proj_cfg = config_from_params(ProjectionConfig, sections["projection"], f"{ns}/projection")
         source = load_segmenter(cfg.extractor)  # SegCheckpointError names the path
         self.config = bev_config_from_params(source.bev)
-        self.ground_z, self.base_frame = cfg.ground_z, cfg.base_frame
+        self.ground_z, self.base_frame, self.mirror = cfg.ground_z, cfg.base_frame, cfg.mirror_average
         self.checkpoint_path = pathlib.Path(cfg.checkpoint_path or pathlib.Path(rospkg.get_ros_home()) / "ssl_node.pt")
         rospy.set_param(
             "~map_geometry",
@@ -302,7 +303,7 @@ class SslNode(VisualNode):
 
     def _predictor(self):
         """A copy of the trainer's model for the camera thread: training never changes it mid-image."""
-        model = copy.deepcopy(self.trainer.model).eval()
+        model = copy.deepcopy(self.trainer.output_model).eval()
         for p in model.parameters():
             p.requires_grad_(False)
             p.grad = None
@@ -331,6 +332,7 @@ class SslNode(VisualNode):
             c = self.trainer.config
             # Adam's moments belong to the head that was replaced.
             self.trainer.opt = torch.optim.Adam(self.trainer.head_params, lr=c.lr, weight_decay=c.weight_decay)
+            self.trainer.reset_average()
             self.model = self._predictor()
         return f"loaded {self.checkpoint_path} ({loaded.meta.get('steps', '?')} steps when saved)"
 

@@ -19,7 +19,9 @@ the node also writes them under its private ``~map_geometry/`` for launch files 
 Parameters: ``~checkpoint`` (required, from ``ssma train-cnn``); ``~bev/x_min``,
 ``~bev/length``, ``~bev/width``, ``~bev/resolution`` (default: the checkpoint's grid);
 ``~ground_z`` (m, flat ground in base_link; default -0.17, base_link at axle height);
-``~base_frame`` (default base_link).
+``~base_frame`` (default base_link); ``~mirror_average`` (default true: the probabilities are
+the mean of the BEV's and of its mirror's, ``MobileNetSegmenter.probabilities``; false halves
+the inference time).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from ssma_learning.bev import BevConfig, BevProjector
 from ssma_learning.ros.bag_source import transform_matrix
 from ssma_learning.seg_train import SegCheckpointError, load_segmenter
-from ssma_learning.segmentation import images_to_tensor
+from ssma_learning.segmentation import MIRROR_AVERAGE, images_to_tensor
 
 INVALID = 255
 SKIP_REASONS = ("wrong_encoding", "empty_image", "no_camera_info", "no_transform", "size_mismatch")
@@ -82,6 +84,9 @@ class VisualNode:
         ):
             raise ParamError(f"{rospy.resolve_name('~ground_z')} must be a finite number, got {self.ground_z!r}")
         self.base_frame = rospy.get_param("~base_frame", "base_link")
+        self.mirror = rospy.get_param("~mirror_average", MIRROR_AVERAGE)
+        if not isinstance(self.mirror, bool):
+            raise ParamError(f"{rospy.resolve_name('~mirror_average')} must be true or false, got {self.mirror!r}")
         if abs(self.config.resolution - self.segmenter.bev.resolution) > 1e-9:
             rospy.logwarn(
                 "visual_node: BEV resolution %.3f m differs from the checkpoint's %.3f m: textures are "
@@ -157,7 +162,7 @@ class VisualNode:
         bev, valid = self.projector.project(np.ascontiguousarray(img))
         t0 = time.perf_counter()
         with torch.no_grad():
-            probs = self.model(images_to_tensor(bev[None])).softmax(dim=1)[0].permute(1, 2, 0).numpy()
+            probs = self.model.probabilities(images_to_tensor(bev[None]), self.mirror)[0].permute(1, 2, 0).numpy()
         self.infer_ms = 0.9 * self.infer_ms + 0.1 * (time.perf_counter() - t0) * 1e3
         classes = probs.argmax(axis=2).astype(np.uint8)
         classes[~valid] = INVALID
