@@ -63,6 +63,8 @@ class ProjectionConfig:
             raise ValueError("footprint_length, footprint_width and pose_step must be > 0")
         if not 0 < self.window_fraction <= 1 or not 0 <= self.min_share < 1:
             raise ValueError("window_fraction must be in (0, 1] and min_share in [0, 1)")
+        if not 0 <= self.min_confidence < 1:
+            raise ValueError(f"min_confidence must be in [0, 1), not {self.min_confidence}")
         if self.max_delay <= 0 or self.max_pending < 1 or self.num_classes < 2:
             raise ValueError("max_delay must be > 0, max_pending >= 1, num_classes >= 2")
 

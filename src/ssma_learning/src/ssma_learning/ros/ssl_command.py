@@ -1,8 +1,8 @@
 """Self-supervised training of the BEV segmenter's head from a recorded drive (the paper's Fig. 16, offline).
 
-    ssma train-ssl RUN --lstm CKPT --extractor CKPT --val NPZ... --out DIR
+    ssma train-ssl RUN [RUN...] --lstm CKPT --extractor CKPT --val NPZ... --out DIR
 
-RUN/collect.bag is replayed in time order through the same pieces an online node uses:
+Each RUN/collect.bag is replayed in time order through the same pieces an online node uses:
 IMU and vehicle state feed an ``OnlineEstimator`` (the LSTM of --lstm), asked for an
 estimate at --rate Hz of sim time as proprio_node does; /ground_truth/odom feeds a
 ``PoseHistory`` (on the robot: TF map -> base_link); camera frames become BEVs with a
@@ -11,6 +11,9 @@ and wait in a ``FrameLabeler`` until the estimates of the ground they show arriv
 retired frames train a fresh head over the frozen extractor of --extractor (a
 ``train-cnn`` checkpoint of other worlds) in a ``SelfSupervisedTrainer``. Frames are
 kept every --spacing m driven or --turn rad turned (a standing vehicle sees nothing new).
+Several RUNs are driven one after the other, as a robot that drove them on successive
+days: each drive starts with a fresh pose history, labeler and LSTM window, while the
+head and its replay buffer carry over; the learning curve's minutes run on across them.
 
 Every --eval-every s of sim time the current head is scored on the --val sets (worlds
 neither model saw), full and weak masks. Under --out: metrics.json (final per-class
@@ -18,7 +21,7 @@ recall and mean, the learning curve, minutes_to_90pct, label statistics with the
 projected labels' agreement with RUN's ground truth), learning_speed.png, overlay_XX.png
 (Fig. 19, validation frames), labels_XX.png (projected partial masks on driven frames)
 and checkpoint.pt (load_segmenter / visual_node; also rewritten at every evaluation).
-The ground truth of RUN is read only for the agreement figure; it never trains, except
+The ground truth of a RUN is read only for the agreement figure; it never trains, except
 with ``--labels ground-truth``: a diagnostic that replaces each estimate's label with
 RUN's class under the footprint, to tell the LSTM's share of the error from the rest.
 """
@@ -35,6 +38,7 @@ import time
 import numpy as np
 
 from ssma_learning.bev_labels import IGNORE
+from ssma_learning.label_projection import ProjectionConfig
 from ssma_learning.segmentation import MIRROR_AVERAGE
 from ssma_learning.ssl import SslConfig
 
@@ -45,7 +49,13 @@ MAX_WAITING = 30
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run_dir", type=pathlib.Path, metavar="RUN", help="scenario run folder (collect.bag)")
+    parser.add_argument(
+        "run_dirs",
+        type=pathlib.Path,
+        nargs="+",
+        metavar="RUN",
+        help="scenario run folders (collect.bag); several: driven one after the other, the head learning over all",
+    )
     parser.add_argument("--lstm", type=pathlib.Path, required=True, metavar="CKPT", help="train-lstm checkpoint")
     parser.add_argument(
         "--extractor", type=pathlib.Path, required=True, metavar="CKPT", help="train-cnn checkpoint of other worlds"
@@ -67,6 +77,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=SslConfig.ema_decay,
         metavar="D",
         help=f"per step; > 0: predict with and save a moving average of the head (default {SslConfig.ema_decay})",
+    )
+    parser.add_argument(
+        "--min-confidence",
+        type=float,
+        default=ProjectionConfig.min_confidence,
+        metavar="P",
+        help=f"estimates whose top probability is lower label nothing (default {ProjectionConfig.min_confidence})",
     )
     parser.add_argument("--ground-z", type=float, default=-0.17, help="flat ground's z in base_link (m)")
     parser.add_argument(
@@ -282,13 +299,24 @@ def plot_curve(path: pathlib.Path, curve: list[dict]) -> None:
     plt.close(fig)
 
 
+def _load_ground_truth(run_dir: pathlib.Path, required: bool):
+    """RUN's ground-truth class map, or None for a real robot's bag (no agreement figure)."""
+    from ssma_learning.bev_labels import GroundTruthMap
+
+    try:
+        return GroundTruthMap.load(run_dir / "ground_truth")
+    except ValueError as err:
+        if required:
+            raise ValueError(f"--labels ground-truth: {err}") from err
+        return None
+
+
 def run(args: argparse.Namespace) -> int:
     import cv2
     import torch
     from tqdm import tqdm
 
     from ssma_learning.bev import BevProjector
-    from ssma_learning.bev_labels import GroundTruthMap
     from ssma_learning.checkpoint import CheckpointError
     from ssma_learning.label_projection import FrameLabeler, PoseHistory
     from ssma_learning.ros.bag_source import BagReadError, read_camera_geometry
@@ -298,12 +326,13 @@ def run(args: argparse.Namespace) -> int:
 
     wall0 = time.monotonic()
     torch.set_num_threads(max(1, args.threads))
-    bag = args.run_dir / "collect.bag"
+    bags = [d / "collect.bag" for d in args.run_dirs]
     try:
         source = load_segmenter(args.extractor)
         bev = source.bev
-        estimator = make_estimator(args.lstm)
-        K, size, T = read_camera_geometry(bag)
+        make_estimator(args.lstm)  # a bad checkpoint stops here, before any work
+        geometry = [read_camera_geometry(b) for b in bags]
+        truths = [_load_ground_truth(d, args.labels == "ground-truth") for d in args.run_dirs]
         val = _load_val(args.val, bev)
         cfg = SslConfig(
             buffer_size=args.buffer,
@@ -312,27 +341,18 @@ def run(args: argparse.Namespace) -> int:
             ema_decay=args.ema_decay,
             seed=args.seed,
         )
+        proj_cfg = ProjectionConfig(min_confidence=args.min_confidence)
     except (SegCheckpointError, CheckpointError, BagReadError, OSError, ValueError, KeyError) as err:
         print(f"ssma train-ssl: {err}", file=sys.stderr)
         return 2
-    try:
-        gt = GroundTruthMap.load(args.run_dir / "ground_truth")
-    except ValueError as err:
-        if args.labels == "ground-truth":
-            print(f"ssma train-ssl: --labels ground-truth: {err}", file=sys.stderr)
-            return 2
-        gt = None  # a real bag: no agreement figure
-    projector = BevProjector(K, T, size, bev, ground_z=args.ground_z)
     trainer = SelfSupervisedTrainer(source.model, cfg)
-    poses = PoseHistory()
-    labeler = FrameLabeler(bev, poses)
-    selector = FrameSelector(args.spacing, args.turn)
-    stats = LabelStats(gt, bev)
+    stats = LabelStats(None, bev)
     val_feats = trainer.encode(val["images"])
     # The features of the mirrored frames too: predictions average both views (MIRROR_AVERAGE).
     val_mirrored = trainer.encode(np.ascontiguousarray(val["images"][:, :, ::-1])) if MIRROR_AVERAGE else None
     meta = {
-        "run": str(args.run_dir),
+        "run": str(args.run_dirs[-1]),
+        "runs": [str(d) for d in args.run_dirs],
         "lstm": str(args.lstm),
         "extractor": str(args.extractor),
         "extractor_meta": source.meta,
@@ -342,19 +362,20 @@ def run(args: argparse.Namespace) -> int:
         "spacing_m": args.spacing,
         "turn_rad": args.turn,
         "ssl_config": cfg.__dict__,
-        "projection_config": labeler.config.__dict__,
+        "projection_config": proj_cfg.__dict__,
     }
-    curve, label_samples, waiting, lost_frames = [], [], [], 0
-    t_start = t_last = None
-    distance, last_xy = 0.0, None
+    curve, label_samples, drives = [], [], []
+    labeler_stats: dict[str, int] = {}
+    lost_frames = 0
+    minutes_before, distance_before = 0.0, 0.0  # of the drives already replayed
 
-    def evaluate(now):
+    def evaluate(minutes, distance):
         pred = trainer.predict_features(val_feats, mirrored=val_mirrored)
         cms = {k: confusion(pred, val[k]) for k in ("full", "weak")}
         rec = {k: _recalls(cm) for k, cm in cms.items()}
         curve.append(
             {
-                "minutes": round((now - t_start) / 60.0, 3),
+                "minutes": round(minutes, 3),
                 "distance_m": round(distance, 1),
                 "frames": trainer.frames_seen,
                 "full_mean": rec["full"]["mean"],
@@ -363,11 +384,6 @@ def run(args: argparse.Namespace) -> int:
         )
         trainer.save(args.out / "checkpoint.pt", bev, meta)
         return rec, pred
-
-    def oracle_label(est):
-        pose = poses.at(0.5 * (est.window_start + est.stamp))
-        fp = labeler.config
-        return None if pose is None else footprint_class(gt, pose, fp.footprint_length, fp.footprint_width)
 
     def train_on(frames):
         for f in frames:
@@ -387,51 +403,83 @@ def run(args: argparse.Namespace) -> int:
         total=None,
         mininterval=1.0 if sys.stderr.isatty() else 15.0,
     )
-    next_eval = None
-    try:
-        for kind, t, value in replay_drive(bag, estimator, args.rate, odom_topic=args.odom_topic):
-            if t_start is None:
-                t_start, next_eval = t, t
-            if kind == "pose":
-                poses.add(t, *value)
-                if last_xy is not None:
-                    step = math.hypot(value[0] - last_xy[0], value[1] - last_xy[1])
-                    distance += step if step < poses.max_speed * 0.5 else 0.0  # not across a teleport
-                last_xy = value[:2]
-                while waiting and waiting[0][0] <= t:  # the pose at these frames' stamps is known now
-                    stamp, decode = waiting.pop(0)
-                    pose = poses.at(stamp)
-                    if pose is not None and selector.keep(pose):
-                        image = decode()
-                        if image is not None and image.shape[1::-1] == (projector.width, projector.height):
-                            bev_img, valid = projector.project(image)
-                            train_on(labeler.add_frame(stamp, (bev_img, valid), valid, pose))
-            elif kind == "image":
-                waiting.append((t, value))
-                if len(waiting) > MAX_WAITING:  # no pose for that long: the oldest frames are lost
-                    waiting.pop(0)
-                    lost_frames += 1
-            else:
-                label = value.label if args.labels == "lstm" else oracle_label(value)
-                if label is not None:
-                    train_on(labeler.add_estimate(value.window_start, value.stamp, label, value.probabilities))
-            if t >= next_eval:
-                evaluate(t)
-                next_eval += args.eval_every
-            if t_last is None or t - t_last >= 1.0:
-                bar.update(round(t - (t_last if t_last is not None else t_start)))
-                bar.set_postfix(frames=trainer.frames_seen, pending=len(labeler.pending), refresh=False)
-                t_last = t
-    except BagReadError as err:
-        print(f"ssma train-ssl: {err}", file=sys.stderr)
-        return 2
+    rec = pred = None
+    for run_dir, bag, (K, size, T), gt in zip(args.run_dirs, bags, geometry, truths, strict=True):
+        # Each drive starts afresh (its own clock, poses, pending frames and LSTM windows);
+        # the head and its replay buffer carry over from the drives before it.
+        estimator = make_estimator(args.lstm)
+        projector = BevProjector(K, T, size, bev, ground_z=args.ground_z)
+        poses = PoseHistory()
+        labeler = FrameLabeler(bev, poses, proj_cfg)
+        selector = FrameSelector(args.spacing, args.turn)
+        stats.gt = gt
+        waiting, t_start, t_last, next_eval = [], None, None, None
+        distance, last_xy = 0.0, None
+
+        def oracle_label(est, gt=gt, poses=poses, labeler=labeler):
+            pose = poses.at(0.5 * (est.window_start + est.stamp))
+            fp = labeler.config
+            return None if pose is None else footprint_class(gt, pose, fp.footprint_length, fp.footprint_width)
+
+        try:
+            for kind, t, value in replay_drive(bag, estimator, args.rate, odom_topic=args.odom_topic):
+                if t_start is None:  # a later drive's first point would repeat the last one's final point
+                    t_start, next_eval = t, t + (args.eval_every if drives else 0.0)
+                if kind == "pose":
+                    poses.add(t, *value)
+                    if last_xy is not None:
+                        step = math.hypot(value[0] - last_xy[0], value[1] - last_xy[1])
+                        distance += step if step < poses.max_speed * 0.5 else 0.0  # not across a teleport
+                    last_xy = value[:2]
+                    while waiting and waiting[0][0] <= t:  # the pose at these frames' stamps is known now
+                        stamp, decode = waiting.pop(0)
+                        pose = poses.at(stamp)
+                        if pose is not None and selector.keep(pose):
+                            image = decode()
+                            if image is not None and image.shape[1::-1] == (projector.width, projector.height):
+                                bev_img, valid = projector.project(image)
+                                train_on(labeler.add_frame(stamp, (bev_img, valid), valid, pose))
+                elif kind == "image":
+                    waiting.append((t, value))
+                    if len(waiting) > MAX_WAITING:  # no pose for that long: the oldest frames are lost
+                        waiting.pop(0)
+                        lost_frames += 1
+                else:
+                    label = value.label if args.labels == "lstm" else oracle_label(value)
+                    if label is not None:
+                        train_on(labeler.add_estimate(value.window_start, value.stamp, label, value.probabilities))
+                if t >= next_eval:
+                    evaluate(minutes_before + (t - t_start) / 60.0, distance_before + distance)
+                    next_eval += args.eval_every
+                if t_last is None or t - t_last >= 1.0:
+                    bar.update(round(t - (t_last if t_last is not None else t_start)))
+                    bar.set_postfix(drive=len(drives) + 1, frames=trainer.frames_seen, refresh=False)
+                    t_last = t
+        except BagReadError as err:
+            print(f"ssma train-ssl: {err}", file=sys.stderr)
+            return 2
+        if t_start is None:
+            print(f"ssma train-ssl: {bag} has no messages on the replayed topics", file=sys.stderr)
+            return 2
+        train_on(labeler.flush())  # the drive ended: what is pending is all it will get
+        minutes = ((t_last if t_last is not None else t_start) - t_start) / 60.0
+        rec, pred = evaluate(minutes_before + minutes, distance_before + distance)
+        drives.append(
+            {
+                "run": str(run_dir),
+                "minutes": round(minutes, 3),
+                "distance_m": round(distance, 1),
+                "frames": trainer.frames_seen,
+                "full_mean": rec["full"]["mean"],
+                "weak_mean": rec["weak"]["mean"],
+            }
+        )
+        for k, v in labeler.stats.items():
+            labeler_stats[k] = labeler_stats.get(k, 0) + v
+        minutes_before += minutes
+        distance_before += distance
     bar.close()
-    if t_start is None:
-        print(f"ssma train-ssl: {bag} has no messages on the replayed topics", file=sys.stderr)
-        return 2
-    train_on(labeler.flush())  # the drive ended: what is pending is all it will get
-    rec, pred = evaluate(t_last if t_last is not None else t_start)
-    label_summary = {**stats.summary(labeler.stats), "frames_without_pose": lost_frames}
+    label_summary = {**stats.summary(labeler_stats), "frames_without_pose": lost_frames}
     metrics = {
         "full": rec["full"],
         "weak": rec["weak"],
@@ -439,7 +487,8 @@ def run(args: argparse.Namespace) -> int:
         "minutes_to_90pct": {k: minutes_to_share(curve, f"{k}_mean") for k in ("weak", "full")},
         "labels": label_summary,
         "val_frames": int(len(val["images"])),
-        "drive": {"minutes": curve[-1]["minutes"], "distance_m": round(distance, 1)},
+        "drive": {"minutes": round(minutes_before, 3), "distance_m": round(distance_before, 1)},
+        "drives": drives,
         "train": {
             "frames": trainer.frames_seen,
             "steps": trainer.steps,
