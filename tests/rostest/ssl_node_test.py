@@ -54,7 +54,7 @@ from ssma_learning.label_projection import PoseHistory
 from ssma_learning.ros.lstm_score_command import footprint_class
 from ssma_learning.ros.ssl_command import yaw_of
 from ssma_learning.seg_train import confusion, load_segmenter, metrics_of, save_segmenter
-from ssma_learning.segmentation import MobileNetSegmenter, SegmentationConfig, images_to_tensor
+from ssma_learning.segmentation import MobileNetSegmenter, SegmentationConfig
 from ssma_msgs.msg import MobilityEstimate
 
 SEED, DRIVE, RTF = 8, 70.0, 1.5  # seed 8 drives over high- and medium-mobility patches in its first minute
@@ -92,8 +92,8 @@ def mean_recall(cm, classes):
 
 
 def predict(model, bev):
-    with torch.no_grad():
-        return model(images_to_tensor(bev[None])).argmax(1)[0].numpy().astype(np.uint8)
+    """The class the node publishes: argmax of the mean of the BEV's and its mirror's softmax."""
+    return model.predict_proba(bev, mirror=True).argmax(-1).astype(np.uint8)
 
 
 class SslNodeTest(unittest.TestCase):
