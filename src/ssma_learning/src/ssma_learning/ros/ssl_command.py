@@ -272,7 +272,8 @@ class LabelStats:
         return out
 
 
-def plot_curve(path: pathlib.Path, curve: list[dict]) -> None:
+def plot_curve(path: pathlib.Path, curve: list[dict], drive_ends: list[float] = ()) -> None:
+    """The learning curve; ``drive_ends``: minutes at which all drives but the last ended (grey lines)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -288,7 +289,9 @@ def plot_curve(path: pathlib.Path, curve: list[dict]) -> None:
             ax.plot([0.0], [untrained[0][key]], marker="x", color=line.get_color(), ls="none")
         if curve and curve[-1][key] is not None:
             ax.axhline(SHARE_OF_FINAL * curve[-1][key], color=line.get_color(), ls=":", lw=1)
-    ax.set_xlabel("minutes of simulated driving")
+    for minute in drive_ends:
+        ax.axvline(minute, color="grey", lw=0.8, ls="--")
+    ax.set_xlabel("minutes of simulated driving" + (" (dashed: the next drive starts)" if drive_ends else ""))
     ax.set_ylabel("mean recall on validation worlds (%)")
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
@@ -500,7 +503,8 @@ def run(args: argparse.Namespace) -> int:
     tmp = args.out / ".metrics.json.tmp"
     tmp.write_text(json.dumps(metrics, indent=2))
     tmp.replace(args.out / "metrics.json")
-    plot_curve(args.out / "learning_speed.png", curve)
+    ends = np.cumsum([d["minutes"] for d in drives])[:-1]
+    plot_curve(args.out / "learning_speed.png", curve, [float(m) for m in ends])
     pick = np.linspace(0, len(val["images"]) - 1, min(args.overlays, len(val["images"]))).astype(int)
     for i, k in enumerate(pick):
         img = overlay(val["images"][k], pred[k], val["valid"][k])
