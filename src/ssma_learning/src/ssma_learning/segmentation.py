@@ -20,7 +20,8 @@ the softmax of the BEV and of its left-right mirror, mirrored back (``MIRROR_AVE
 left and right mean nothing for terrain, training already mirrors its frames, and the
 mean of the two views is steadier than either (measured on the scenario's evaluation
 worlds: +0.1 point of mean recall for the supervised CNN, +0.2-0.5 for the
-self-supervised head) at twice the inference cost (~9 ms a 128x128 BEV on one core).
+self-supervised head) at twice the inference cost (scripts/bench_cnn.py, one thread:
+warp + inference of a 128x128 BEV 7.8 ms, 4.0 ms without the mirror).
 """
 
 from __future__ import annotations

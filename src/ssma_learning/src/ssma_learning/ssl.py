@@ -37,6 +37,7 @@ extractor. Here:
 from __future__ import annotations
 
 import collections
+import copy
 import dataclasses
 import os
 import pathlib
@@ -138,18 +139,31 @@ class SelfSupervisedTrainer:
         self._gen = torch.Generator().manual_seed(cfg.seed)
         self._dtype = torch.float16 if cfg.half_features else torch.float32
         self.average: AveragedModel | None = None
+        self._averaged_model: MobileNetSegmenter | None = None
         self.reset_average()
 
+    def _head(self, model: MobileNetSegmenter) -> torch.nn.ModuleDict:
+        """``model``'s head modules (every child but the frozen ``features``), not copied."""
+        return torch.nn.ModuleDict({n: m for n, m in model.named_children() if n != "features"})
+
     def reset_average(self) -> None:
-        """Restarts the moving average from the current head (after a load replaced it)."""
+        """Restarts the moving average from the current head (after a load replaced it). Only
+        the head is averaged (the frozen blocks never change: averaging them was 90 % of the
+        update's work); the output segmenter shares the trained model's feature blocks."""
         if self.config.ema_decay > 0:
-            self.average = AveragedModel(self.model, multi_avg_fn=warm_ema(self.config.ema_decay), use_buffers=True)
-            self.average.module.eval()
+            self.average = AveragedModel(
+                self._head(self.model), multi_avg_fn=warm_ema(self.config.ema_decay), use_buffers=True
+            )
+            out = copy.deepcopy(self.model)
+            out.features = self.model.features  # frozen: shared, not copied
+            for name, module in self.average.module.items():
+                setattr(out, name, module)  # the averaged head, updated in place
+            self._averaged_model = out.eval()
 
     @property
     def output_model(self) -> MobileNetSegmenter:
         """The segmenter that predicts and is saved: the averaged head with ``ema_decay``, else the trained one."""
-        return self.average.module if self.average is not None else self.model
+        return self._averaged_model if self.average is not None else self.model
 
     @torch.no_grad()
     def encode(self, images: np.ndarray, batch_size: int = 32) -> Features:
@@ -213,7 +227,7 @@ class SelfSupervisedTrainer:
             loss.backward()
             self.opt.step()
             if self.average is not None:
-                self.average.update_parameters(self.model)
+                self.average.update_parameters(self._head(self.model))
             losses.append(loss.item())
             self.steps += 1
         self._owed = 0
