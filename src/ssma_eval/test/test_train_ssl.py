@@ -104,8 +104,11 @@ def test_two_drives_train_one_head_that_learns_what_it_drove_over(drive):
 
 
 def test_lstm_labels_train_through_the_same_path(drive):
-    res, m = train_ssl(drive, "lstm", drive["run"], extra=("--steps-per-frame", "1", "--eval-every", "60"))
+    extra = ("--steps-per-frame", "1", "--eval-every", "60", "--curve-frames", "5")
+    res, m = train_ssl(drive, "lstm", drive["run"], extra=extra)
     assert res.returncode == 0, res.stderr[-3000:]
+    # The curve scores 5 of the validation frames; the final figures all of them.
+    assert m["curve_frames"] == 5 and m["val_frames"] > 5
     assert m["labels_from"] == "lstm" and m["labels"]["estimates"] > 100
     assert m["train"]["frames"] > 0 and sum(m["labels"]["pixels"].values()) > 0
     assert len(m["drives"]) == 1 and m["runs"] == [str(drive["run"])]
@@ -117,3 +120,7 @@ def test_bad_input_is_refused_by_name(drive):
     assert res.returncode == 2 and str(missing) in res.stderr
     res, _ = train_ssl(drive, "bad", drive["run"], extra=("--min-confidence", "1.5"))
     assert res.returncode == 2 and "min_confidence" in res.stderr
+    res, _ = train_ssl(drive, "bad", drive["run"], extra=("--min-share", "1.0"))
+    assert res.returncode == 2 and "min_share" in res.stderr
+    res, _ = train_ssl(drive, "bad", drive["run"], extra=("--curve-frames", "-1"))
+    assert res.returncode == 2 and "--curve-frames" in res.stderr

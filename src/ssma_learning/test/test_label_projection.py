@@ -19,6 +19,8 @@ BORDER = 6.0  # m ahead of the start: low (0) before, high (2) after
 WINDOW = 1.0  # s, the LSTM's window
 RATE = 10.0  # Hz of estimates
 HALF_WIDTH = 0.77 / 2
+#: a labeler that leaves a cell unlabeled unless 80 % of its votes agree
+DISPUTED = ProjectionConfig(min_share=0.8)
 
 
 def drive(speed, duration, start=(0.0, 0.0, 0.0), lateral=0.0, rate_pose=50.0):
@@ -81,6 +83,28 @@ def test_straight_drive_puts_the_border_on_its_row_at_any_speed(speed):
     off = np.abs(ys) > HALF_WIDTH + cfg.resolution
     assert np.all(mask[:, off] == IGNORE)
     assert (mask != IGNORE).sum() == pytest.approx(cfg.rows * (0.77 / cfg.resolution), rel=0.12)
+
+
+@pytest.mark.parametrize("speed", [0.5, 1.0, 2.0])
+def test_min_share_leaves_the_disputed_band_at_a_border_unlabeled_and_nothing_wrong(speed):
+    """With min_share 0.8 a cell near the border, painted by windows on both sides, stays IGNORE
+    unless 80 % of them agree: no cell of the track carries the other side's class, and the
+    unlabeled band is no wider than one estimate's swept footprint (window path + length)."""
+    cfg = BevConfig()
+    (frame,), _ = replay(speed, (cfg.x_max + 1.0) / speed + WINDOW, config=DISPUTED)
+    mask, xs = frame.mask, row_x(cfg)
+    centre = np.abs(col_y(cfg)) < HALF_WIDTH - cfg.resolution
+    track = mask[:, centre]
+    truth = np.where(xs < BORDER, 0, 2)[:, None]
+    labeled = track != IGNORE
+    assert np.all(track[labeled] == np.broadcast_to(truth, track.shape)[labeled])
+    band = xs[~labeled.all(axis=1)]
+    assert len(band) > 0 and band.min() < BORDER < band.max()  # the border itself is disputed
+    assert band.max() - band.min() <= speed * WINDOW + 1.30 + cfg.resolution
+    # Outside the band every row of the track is labeled.
+    assert labeled[(xs < band.min()) | (xs > band.max())].all()
+    majority, _ = replay(speed, (cfg.x_max + 1.0) / speed + WINDOW)
+    assert (majority[0].mask != IGNORE).sum() > (mask != IGNORE).sum()
 
 
 def test_turned_and_offset_frame_labels_the_columns_driven_over():

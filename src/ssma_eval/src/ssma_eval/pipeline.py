@@ -504,9 +504,13 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
     curve = run_dir / "ssl" / "learning_speed.png"
     if curve.is_file():
         minutes = (summary.get("ssl") or {}).get("minutes_to_90pct")
+        ssl_metrics = _read_json(run_dir / "ssl" / "metrics.json") or {}
+        scored = ssl_metrics.get("curve_frames", ssl_metrics.get("val_frames"))
         r.append("## Learning speed of the online head\n")
         r.append(
-            f"Minutes of driving to reach 90 % of the final recall: {minutes} (target <= 5).\n\n"
+            f"Minutes of driving to reach 90 % of the final recall: {minutes} (target <= 5). Each point "
+            f"of the curve scores the head of that minute on {scored} evenly spaced frames of the "
+            f"{ssl_metrics.get('val_frames')} validation frames; 90 % of its last point is the mark.\n\n"
             f"![learning speed]({_rel(run_dir, curve)})\n"
         )
     overlays = sorted((run_dir / "ssl").glob("overlay_*.png")) or sorted((run_dir / "cnn").glob("overlay_*.png"))

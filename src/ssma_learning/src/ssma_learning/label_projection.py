@@ -16,9 +16,17 @@ Choices (the paper leaves them open):
   interpolated at most ``pose_step`` apart, so the painted area is the swept footprint.
 - Conflicts: every estimate casts one vote for its label on each cell its swept
   footprint covers. A cell's label is the class with the most votes when that class
-  holds more than ``min_share`` of them; otherwise (e.g. a tie at a border, where
-  overlapping windows disagree) it stays IGNORE. Estimates less confident than
-  ``min_confidence`` cast no vote.
+  holds more than ``min_share`` of them (0.5: a plain majority); otherwise (e.g. a tie
+  at a border, where overlapping windows disagree) it stays IGNORE. A window that ends
+  in mud still says "medium" while most of it was on gravel, so a majority paints some
+  mud "medium": on scenario run 11's 10-minute drive the labels agreed with the ground
+  truth on 96.0 % of their pixels, and 66 % of the low ground driven over was labeled
+  low. ``min_share`` 0.8 leaves the disputed band at each border unlabeled: 98.8 % and
+  84 %, for 6 % fewer labeled pixels; yet the head trained on it (``ssma train-ssl
+  --min-share 0.8``) was no better on the validation worlds: weak-mask mean recall
+  +0.55, -0.17 and -0.46 points on the drives of runs 11, 10 and of other seeds (22):
+  the borders it no longer sees cost as much as the noise it is spared. Estimates less
+  confident than ``min_confidence`` cast no vote.
 - A stopped vehicle paints its footprint under itself, which in the frames it takes
   while standing is behind the grid's first row (x_min 2.65 m > half a footprint): it
   labels nothing ahead. Frames taken earlier, from behind, do receive its labels,

@@ -16,9 +16,11 @@ days: each drive starts with a fresh pose history, labeler and LSTM window, whil
 head and its replay buffer carry over; the learning curve's minutes run on across them.
 
 Every --eval-every s of sim time the current head is scored on the --val sets (worlds
-neither model saw), full and weak masks. Under --out: metrics.json (final per-class
-recall and mean, the learning curve, minutes_to_90pct, label statistics with the
-projected labels' agreement with RUN's ground truth), learning_speed.png, overlay_XX.png
+neither model saw), full and weak masks: the learning curve, on --curve-frames evenly spaced
+validation frames (a fifth of the cost of all of them; the final figures use every frame).
+Under --out: metrics.json (final per-class recall and mean, the learning curve,
+minutes_to_90pct, label statistics with the projected labels' agreement with RUN's ground
+truth), learning_speed.png, overlay_XX.png
 (Fig. 19, validation frames), labels_XX.png (projected partial masks on driven frames)
 and checkpoint.pt (load_segmenter / visual_node; also rewritten at every evaluation).
 The ground truth of a RUN is read only for the agreement figure; it never trains, except
@@ -44,6 +46,8 @@ from ssma_learning.ssl import SslConfig
 
 #: minutes_to_90pct: the first curve point reaching this share of the final mean recall
 SHARE_OF_FINAL = 0.9
+#: validation frames a learning-curve point scores (the final figures score all of them)
+CURVE_FRAMES = 300
 #: camera frames held while the pose at their stamp is not known yet (~3 s at 10 Hz)
 MAX_WAITING = 30
 
@@ -63,6 +67,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--val", type=pathlib.Path, nargs="+", required=True, metavar="NPZ", help="bev-dataset runs")
     parser.add_argument("--out", type=pathlib.Path, required=True, metavar="DIR")
     parser.add_argument("--eval-every", type=float, default=30.0, metavar="S", help="s of sim time (default 30)")
+    parser.add_argument(
+        "--curve-frames",
+        type=int,
+        default=CURVE_FRAMES,
+        metavar="N",
+        help=f"validation frames (evenly spaced) each learning-curve point scores; 0: all (default {CURVE_FRAMES})",
+    )
     parser.add_argument("--rate", type=float, default=10.0, metavar="HZ", help="LSTM estimates per s (default 10)")
     parser.add_argument("--spacing", type=float, default=0.5, metavar="M", help="m driven between frames (0.5)")
     parser.add_argument("--turn", type=float, default=0.2, metavar="RAD", help="or rad turned (default 0.2)")
@@ -84,6 +95,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=ProjectionConfig.min_confidence,
         metavar="P",
         help=f"estimates whose top probability is lower label nothing (default {ProjectionConfig.min_confidence})",
+    )
+    parser.add_argument(
+        "--min-share",
+        type=float,
+        default=ProjectionConfig.min_share,
+        metavar="S",
+        help="a cell's label needs more than this share of the votes of the estimates painting it "
+        f"(default {ProjectionConfig.min_share})",
     )
     parser.add_argument("--ground-z", type=float, default=-0.17, help="flat ground's z in base_link (m)")
     parser.add_argument(
@@ -344,15 +363,25 @@ def run(args: argparse.Namespace) -> int:
             ema_decay=args.ema_decay,
             seed=args.seed,
         )
-        proj_cfg = ProjectionConfig(min_confidence=args.min_confidence)
+        proj_cfg = ProjectionConfig(min_confidence=args.min_confidence, min_share=args.min_share)
     except (SegCheckpointError, CheckpointError, BagReadError, OSError, ValueError, KeyError) as err:
         print(f"ssma train-ssl: {err}", file=sys.stderr)
         return 2
     trainer = SelfSupervisedTrainer(source.model, cfg)
     stats = LabelStats(None, bev)
+    if args.curve_frames < 0:
+        print(f"ssma train-ssl: --curve-frames must be >= 0, not {args.curve_frames}", file=sys.stderr)
+        return 2
     val_feats = trainer.encode(val["images"])
     # The features of the mirrored frames too: predictions average both views (MIRROR_AVERAGE).
     val_mirrored = trainer.encode(np.ascontiguousarray(val["images"][:, :, ::-1])) if MIRROR_AVERAGE else None
+    n_val = len(val["images"])
+    curve_idx = np.unique(np.linspace(0, n_val - 1, min(args.curve_frames or n_val, n_val)).astype(int))
+    curve_set = (
+        val_feats.select(curve_idx),
+        None if val_mirrored is None else val_mirrored.select(curve_idx),
+        {k: val[k][curve_idx] for k in ("full", "weak")},
+    )
     meta = {
         "run": str(args.run_dirs[-1]),
         "runs": [str(d) for d in args.run_dirs],
@@ -372,10 +401,13 @@ def run(args: argparse.Namespace) -> int:
     lost_frames = 0
     minutes_before, distance_before = 0.0, 0.0  # of the drives already replayed
 
-    def evaluate(minutes, distance):
-        pred = trainer.predict_features(val_feats, mirrored=val_mirrored)
-        cms = {k: confusion(pred, val[k]) for k in ("full", "weak")}
-        rec = {k: _recalls(cm) for k, cm in cms.items()}
+    def scores(feats, mirrored, masks):
+        pred = trainer.predict_features(feats, mirrored=mirrored)
+        return {k: _recalls(confusion(pred, masks[k])) for k in ("full", "weak")}, pred
+
+    def evaluate(minutes, distance, final=False):
+        """A learning-curve point (on the curve's frames); with ``final`` also the figures on every frame."""
+        rec, _ = scores(*curve_set)
         curve.append(
             {
                 "minutes": round(minutes, 3),
@@ -386,7 +418,7 @@ def run(args: argparse.Namespace) -> int:
             }
         )
         trainer.save(args.out / "checkpoint.pt", bev, meta)
-        return rec, pred
+        return scores(val_feats, val_mirrored, val) if final else (rec, None)
 
     def train_on(frames):
         for f in frames:
@@ -466,7 +498,7 @@ def run(args: argparse.Namespace) -> int:
             return 2
         train_on(labeler.flush())  # the drive ended: what is pending is all it will get
         minutes = ((t_last if t_last is not None else t_start) - t_start) / 60.0
-        rec, pred = evaluate(minutes_before + minutes, distance_before + distance)
+        rec, pred = evaluate(minutes_before + minutes, distance_before + distance, final=True)
         drives.append(
             {
                 "run": str(run_dir),
@@ -489,7 +521,8 @@ def run(args: argparse.Namespace) -> int:
         "curve": curve,
         "minutes_to_90pct": {k: minutes_to_share(curve, f"{k}_mean") for k in ("weak", "full")},
         "labels": label_summary,
-        "val_frames": int(len(val["images"])),
+        "val_frames": int(n_val),
+        "curve_frames": int(len(curve_idx)),
         "drive": {"minutes": round(minutes_before, 3), "distance_m": round(distance_before, 1)},
         "drives": drives,
         "train": {
