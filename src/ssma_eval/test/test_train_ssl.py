@@ -97,7 +97,8 @@ def test_two_drives_train_one_head_that_learns_what_it_drove_over(drive):
     assert first["minutes"] == pytest.approx(DRIVE / 60, abs=0.1)
     minutes = [p["minutes"] for p in m["curve"]]
     assert minutes == sorted(minutes) and len(set(minutes)) == len(minutes)  # minutes run on, no repeats
-    assert m["drive"]["minutes"] == pytest.approx(first["minutes"] + second["minutes"], abs=1e-3)
+    # Each figure is rounded to 1e-3 min: the sum of two rounded drives may differ from the rounded total by 1e-3.
+    assert m["drive"]["minutes"] == pytest.approx(first["minutes"] + second["minutes"], abs=1.5e-3)
     assert minutes[-1] == pytest.approx(m["drive"]["minutes"], abs=1e-3)
     assert m["runs"] == [str(drive["run"])] * 2
     assert m["labels"]["trained_frames"] == second["frames"]
