@@ -110,6 +110,7 @@ def test_lstm_labels_train_through_the_same_path(drive):
     assert res.returncode == 0, res.stderr[-3000:]
     # The curve scores 5 of the validation frames; the final figures all of them.
     assert m["curve_frames"] == 5 and m["val_frames"] > 5
+    assert all(set(p["weak"]) == {"low", "medium", "high", "mean"} for p in m["curve"])  # per class too
     assert m["labels_from"] == "lstm" and m["labels"]["estimates"] > 100
     assert m["train"]["frames"] > 0 and sum(m["labels"]["pixels"].values()) > 0
     assert len(m["drives"]) == 1 and m["runs"] == [str(drive["run"])]

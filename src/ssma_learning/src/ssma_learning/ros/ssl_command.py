@@ -415,6 +415,7 @@ def run(args: argparse.Namespace) -> int:
                 "frames": trainer.frames_seen,
                 "full_mean": rec["full"]["mean"],
                 "weak_mean": rec["weak"]["mean"],
+                "weak": rec["weak"],  # per class: which one a dip comes from
             }
         )
         trainer.save(args.out / "checkpoint.pt", bev, meta)
