@@ -164,11 +164,21 @@ def test_descendants_finds_grandchildren(tmp_path):
     )
     runner.start()
     try:
+
+        def names():
+            out = []
+            for pid in descendants(runner.pid):
+                try:
+                    out.append(pathlib.Path(f"/proc/{pid}/comm").read_text().strip())
+                except OSError:  # gone meanwhile
+                    pass
+            return out
+
+        # A forked child is named "bash" until it has exec'd sleep: wait for the names, not the count.
         deadline = time.monotonic() + 5.0
-        while len(descendants(runner.pid)) < 2 and time.monotonic() < deadline:
+        while "sleep" not in (found := names()) and time.monotonic() < deadline:
             time.sleep(0.05)
-        names = [pathlib.Path(f"/proc/{pid}/comm").read_text().strip() for pid in descendants(runner.pid)]
-        assert "sleep" in names and len(names) >= 2
+        assert "sleep" in found and len(found) >= 2, found
     finally:
         runner.stop()
     assert not runner.running()
