@@ -20,6 +20,9 @@ obstacles_timeout: 10.0      # s (wall) the vehicle is held until that grid arri
 avoid_clearance: 1.0         # m from an obstacle cell to the vehicle's centre line
 avoid_horizon: 5.0           # m of each candidate steering arc checked
 avoid_arcs: 15               # candidate steering angles, evenly from -max to +max
+avoid_backoff: 1.0           # m: even the freest arc blocked this near -> reverse, wheels the other way (0: off)
+avoid_resume: 2.0            # m of free arc ahead that ends the back-off
+backoff_speed: 0.5           # m/s reversing while backing off
 
 stuck_min_command: 0.3       # m/s: a commanded speed above this that does not move it...
 stuck_max_speed: 0.1         # m/s: ...with |speed| below this...

@@ -403,3 +403,30 @@ def test_node_configs_name_the_parameter(private, sim, key):
         node_configs(private, sim)
     assert error.value.key == key
     assert set(SIM_PARAMS.values()) == set(SIM)
+
+
+def test_backs_off_a_wall_ahead_instead_of_driving_into_it():
+    """A wall across the way 1.1 m ahead (nearer than the 1.65 m turning radius): every arc runs
+    into the clearance at once. The driver reverses, wheels turned the other way (the heading
+    turns as the freest arc would), until an arc is free for avoid_resume m, then drives on
+    along the wall, never touching it."""
+    blocked = np.zeros((160, 160), dtype=bool)  # 40 m x 40 m from (-20, -20)
+    blocked[:, 84] = True  # cells centred at x = 1.125 m, the whole width
+    config = DriverConfig(seed=3, world_size_x=40.0, world_size_y=40.0, goal_margin=2.0)
+    closest = {}
+    for backoff in (config.avoid_backoff, 0.0):
+        driver = RandomGoalDriver(dataclasses.replace(config, avoid_backoff=backoff))
+        driver.set_obstacles(ObstacleGrid(blocked, (-20.0, -20.0), 0.25, config.avoid_clearance))
+        vehicle = KinematicVehicle()
+        first = driver.step(0.0, 0.0, 0.0, 0.0, 0.0).command
+        track = []
+        records = run(driver, vehicle, 20.0, on_step=lambda t, v, track=track: track.append(v.x), start_step=1)
+        closest[backoff] = 1.125 - max(track)
+        if backoff == config.avoid_backoff:
+            assert first.speed < 0 and first.steering_angle != 0 and driver.stats.backoff_steps > 0
+            assert any(out.command.speed > 0 for _, out, _ in records)  # it drives on once clear
+            assert driver.stats.stuck_events == 0
+    # Half the vehicle's width (0.385 m) and a little: backing off keeps it off the wall;
+    # driving on along the freest arc (no back-off) ran into it.
+    assert closest[config.avoid_backoff] > 0.5
+    assert closest[0.0] < 0.5

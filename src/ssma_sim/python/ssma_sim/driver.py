@@ -55,6 +55,13 @@ class DriverConfig:
     avoid_clearance: float = 1.0  #: m from an obstacle's cell to the vehicle's centre line
     avoid_horizon: float = 5.0  #: m of each steering arc checked for obstacles
     avoid_arcs: int = 15  #: steering angles tried, evenly from -max to +max
+    #: m: when even the freest arc runs into the clearance this near, the vehicle backs off
+    #: (reverses, wheels turned the other way: a three-point turn) until an arc is free for
+    #: ``avoid_resume`` m. Without it, in a dense forest it drove on along the freest arc into
+    #: the tree (0.35-0.41 m from the centre in 4 of 14 forest rostest runs). 0: off.
+    avoid_backoff: float = 1.0
+    avoid_resume: float = 2.0  #: m of free arc ahead that ends a back-off
+    backoff_speed: float = 0.5  #: m/s, reversing while backing off
 
     stuck_min_command: float = 0.3  #: m/s, commanded speed that should move it
     stuck_max_speed: float = 0.1  #: m/s, |speed| below which the vehicle is not moving
@@ -84,6 +91,8 @@ class DriverConfig:
             "avoid_clearance",
             "avoid_horizon",
             "avoid_arcs",
+            "avoid_resume",
+            "backoff_speed",
             "stuck_max_speed",
             "stuck_time",
             "tooth_period",
@@ -98,6 +107,7 @@ class DriverConfig:
             require(name, getattr(self, name) > 0, "must be > 0")
         require("goal_margin", self.goal_margin >= 0, "must be >= 0")
         require("stuck_min_command", self.stuck_min_command >= 0, "must be >= 0")
+        require("avoid_backoff", self.avoid_backoff >= 0, "must be >= 0")
         require(
             "max_steering_angle",
             self.max_steering_angle < math.pi / 2,
@@ -253,6 +263,7 @@ class DriverStats:
     stuck_events: int = 0  #: times a recovery started
     recoveries: int = 0  #: recoveries that freed the vehicle
     blocked_steps: int = 0  #: steps where every steering arc ran into an obstacle
+    backoff_steps: int = 0  #: steps reversing away from an obstacle ahead (avoid_backoff)
     giveups: int = 0  #: recoveries that timed out
     resets: int = 0  #: vehicle resets that succeeded
     resets_failed: int = 0
@@ -277,6 +288,8 @@ class RandomGoalDriver:
         self._last_t: float | None = None
         self._obstacles: ObstacleGrid | None = None
         self._arcs = self._arc_points()
+        self._free = math.inf  # m of the chosen arc free of obstacles (last _avoid)
+        self._backing = False  # DRIVE: backing off an obstacle ahead
 
     def set_obstacles(self, grid: ObstacleGrid | None) -> None:
         """The obstacles to steer around from now on (None: none)."""
@@ -296,6 +309,7 @@ class RandomGoalDriver:
         for the whole horizon (next to a tree) the one that stays free longest wins.
         """
         grid = self._obstacles
+        self._free = math.inf
         if grid is None:
             return wanted
         c = self.config
@@ -311,6 +325,7 @@ class RandomGoalDriver:
             return wanted
         if free.max() < blocked.shape[1]:
             self.stats.blocked_steps += 1
+            self._free = 0.25 * float(free.max())  # arc points are 0.25 m apart (_arc)
         best = np.flatnonzero(free == free.max())
         return float(angles[best[np.argmin(np.abs(angles[best] - wanted))]])
 
@@ -365,7 +380,16 @@ class RandomGoalDriver:
             self.stats.goals_timed_out += 1
             self._new_goal(t, x, y)
         steering, command_speed = self._pursue(x, y, yaw)
-        if command_speed > c.stuck_min_command and abs(speed) < c.stuck_max_speed:
+        if self._free < c.avoid_backoff:
+            self._backing = True
+        elif self._free >= c.avoid_resume:
+            self._backing = False
+        if self._backing:
+            # Reversing with the wheels the other way turns the heading the same way as the
+            # freest arc forward would, away from the obstacle ahead.
+            self.stats.backoff_steps += 1
+            steering, command_speed = -steering, -c.backoff_speed
+        if abs(command_speed) > c.stuck_min_command and abs(speed) < c.stuck_max_speed:
             if self._slow_since is None:
                 self._slow_since = t
             elif _elapsed(t, self._slow_since, c.stuck_time):
@@ -484,6 +508,7 @@ class RandomGoalDriver:
         self._state = DriverState.DRIVE
         self._slow_since = None
         self._moving_since = None
+        self._backing = False
 
 
 def _arc(steering: float, wheelbase: float, horizon: float) -> tuple[np.ndarray, np.ndarray]:
