@@ -159,14 +159,16 @@ class VisualNodeTest(unittest.TestCase):
         empty = Image(encoding="rgb8")
         empty.header.stamp = rospy.Time.now()
         self.image_pub.publish(empty)
+        # Counted before the next image goes out: the node keeps only the newest image waiting
+        # (a fresh-clone CI run lost the empty one to the good one published right after it).
+        got = self.diag.wait(
+            lambda m: int({kv.key: kv.value for s in m.status for kv in s.values}.get("empty_image", "0")) >= 1, 10.0
+        )
+        self.assertIsNotNone(got, self.counts())
         stamp = rospy.Time(2000, 0)
         self.image_pub.publish(image_msg(stamp, encoding="bgr8", seed=2))
         self.assertIsNotNone(self.visual.wait(lambda m: m.header.stamp == stamp, 10.0), self.counts())
         self.assertIsNone(self.node.poll())
-        got = self.diag.wait(
-            lambda m: int({kv.key: kv.value for s in m.status for kv in s.values}.get("empty_image", "0")) >= 1, 5.0
-        )
-        self.assertIsNotNone(got, self.counts())
 
     def test_4_missing_checkpoint_is_refused_by_name(self):
         proc = subprocess.run(
