@@ -174,9 +174,10 @@ def test_descendants_finds_grandchildren(tmp_path):
                     pass
             return out
 
-        # A forked child is named "bash" until it has exec'd sleep: wait for the names, not the count.
+        # A forked child is named "bash" until it has exec'd sleep, and the grandchild may not be
+        # forked yet: wait for both, the name and the count.
         deadline = time.monotonic() + 5.0
-        while "sleep" not in (found := names()) and time.monotonic() < deadline:
+        while not ("sleep" in (found := names()) and len(found) >= 2) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert "sleep" in found and len(found) >= 2, found
     finally:
