@@ -288,7 +288,6 @@ class RandomGoalDriver:
         self._last_t: float | None = None
         self._obstacles: ObstacleGrid | None = None
         self._arcs = self._arc_points()
-        self._free = math.inf  # m of the chosen arc free of obstacles (last _avoid)
         self._backing = False  # DRIVE: backing off an obstacle ahead
 
     def set_obstacles(self, grid: ObstacleGrid | None) -> None:
@@ -302,16 +301,16 @@ class RandomGoalDriver:
         points = [_arc(float(a), c.wheelbase, c.avoid_horizon) for a in angles]
         return angles, np.array([p[0] for p in points]), np.array([p[1] for p in points])
 
-    def _avoid(self, x: float, y: float, yaw: float, wanted: float) -> float:
-        """The steering angle closest to ``wanted`` whose arc is free of obstacles.
+    def _avoid(self, x: float, y: float, yaw: float, wanted: float) -> tuple[float, float]:
+        """The steering angle closest to ``wanted`` whose arc is free of obstacles, and the m
+        of that arc that are free (inf: all of the horizon).
 
         ``wanted`` itself when its arc is free or there is no grid. When no arc is free
         for the whole horizon (next to a tree) the one that stays free longest wins.
         """
         grid = self._obstacles
-        self._free = math.inf
         if grid is None:
-            return wanted
+            return wanted, math.inf
         c = self.config
         wx, wy = _arc(wanted, c.wheelbase, c.avoid_horizon)
         angles, px, py = self._arcs
@@ -322,12 +321,13 @@ class RandomGoalDriver:
         # Points free before the first blocked one (all of them when none is blocked).
         free = np.where(blocked.any(axis=1), blocked.argmax(axis=1), blocked.shape[1])
         if free[0] == blocked.shape[1]:
-            return wanted
+            return wanted, math.inf
+        free_m = math.inf
         if free.max() < blocked.shape[1]:
             self.stats.blocked_steps += 1
-            self._free = 0.25 * float(free.max())  # arc points are 0.25 m apart (_arc)
+            free_m = 0.25 * float(free.max())  # arc points are 0.25 m apart (_arc)
         best = np.flatnonzero(free == free.max())
-        return float(angles[best[np.argmin(np.abs(angles[best] - wanted))]])
+        return float(angles[best[np.argmin(np.abs(angles[best] - wanted))]]), free_m
 
     @property
     def state(self) -> DriverState:
@@ -379,10 +379,10 @@ class RandomGoalDriver:
         elif _elapsed(t, self._goal_since, c.goal_timeout):
             self.stats.goals_timed_out += 1
             self._new_goal(t, x, y)
-        steering, command_speed = self._pursue(x, y, yaw)
-        if self._free < c.avoid_backoff:
+        steering, command_speed, free = self._pursue(x, y, yaw)
+        if free < c.avoid_backoff:
             self._backing = True
-        elif self._free >= c.avoid_resume:
+        elif free >= c.avoid_resume:
             self._backing = False
         if self._backing:
             # Reversing with the wheels the other way turns the heading the same way as the
@@ -449,8 +449,9 @@ class RandomGoalDriver:
         ramp = min(max(in_tooth - _TIME_EPS, 0.0) / c.tooth_period, 1.0)
         return c.recovery_accelerator * ramp, direction
 
-    def _pursue(self, x: float, y: float, yaw: float) -> tuple[float, float]:
-        """Pure-pursuit steering angle (rad) and speed (m/s) towards the goal."""
+    def _pursue(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
+        """Pure-pursuit steering angle (rad) and speed (m/s) towards the goal, steered off
+        obstacles, and the m of its arc that are free (``_avoid``)."""
         c = self.config
         sx, sy = self._line_start
         gx, gy = self._goal
@@ -474,10 +475,10 @@ class RandomGoalDriver:
             distance = max(math.hypot(local_x, local_y), 1e-6)
             steering = math.atan2(2.0 * c.wheelbase * math.sin(alpha), distance)
         steering = min(max(steering, -c.max_steering_angle), c.max_steering_angle)
-        steering = self._avoid(x, y, yaw, steering)
+        steering, free = self._avoid(x, y, yaw, steering)
         turn = abs(steering) / c.max_steering_angle
         speed = c.cruise_speed * (1.0 - (1.0 - c.turn_speed_fraction) * turn)
-        return steering, min(speed, c.max_speed)
+        return steering, min(speed, c.max_speed), free
 
     def _new_goal(self, t: float, x: float, y: float) -> None:
         """Draw a goal inside the world minus the margin, goal_min..max_distance away.

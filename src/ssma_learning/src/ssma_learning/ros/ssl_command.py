@@ -364,14 +364,13 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
         )
         proj_cfg = ProjectionConfig(min_confidence=args.min_confidence, min_share=args.min_share)
+        if args.curve_frames < 0:
+            raise ValueError(f"--curve-frames must be >= 0, not {args.curve_frames}")
     except (SegCheckpointError, CheckpointError, BagReadError, OSError, ValueError, KeyError) as err:
         print(f"ssma train-ssl: {err}", file=sys.stderr)
         return 2
     trainer = SelfSupervisedTrainer(source.model, cfg)
     stats = LabelStats(None, bev)
-    if args.curve_frames < 0:
-        print(f"ssma train-ssl: --curve-frames must be >= 0, not {args.curve_frames}", file=sys.stderr)
-        return 2
     val_feats = trainer.encode(val["images"])
     # The features of the mirrored frames too: predictions average both views (MIRROR_AVERAGE).
     val_mirrored = trainer.encode(np.ascontiguousarray(val["images"][:, :, ::-1])) if MIRROR_AVERAGE else None
@@ -401,13 +400,18 @@ def run(args: argparse.Namespace) -> int:
     lost_frames = 0
     minutes_before, distance_before = 0.0, 0.0  # of the drives already replayed
 
-    def scores(feats, mirrored, masks):
-        pred = trainer.predict_features(feats, mirrored=mirrored)
-        return {k: _recalls(confusion(pred, masks[k])) for k in ("full", "weak")}, pred
+    def recalls(pred, masks):
+        return {k: _recalls(confusion(pred, masks[k])) for k in ("full", "weak")}
 
     def evaluate(minutes, distance, final=False):
-        """A learning-curve point (on the curve's frames); with ``final`` also the figures on every frame."""
-        rec, _ = scores(*curve_set)
+        """A learning-curve point (on the curve's frames); with ``final`` also the figures on every
+        frame, whose prediction then gives the curve point too (the same head, not run twice)."""
+        feats, mirrored, masks = curve_set
+        if final:
+            pred = trainer.predict_features(val_feats, mirrored=val_mirrored)
+            rec_all, rec = recalls(pred, val), recalls(pred[curve_idx], masks)
+        else:
+            rec = recalls(trainer.predict_features(feats, mirrored=mirrored), masks)
         curve.append(
             {
                 "minutes": round(minutes, 3),
@@ -419,7 +423,7 @@ def run(args: argparse.Namespace) -> int:
             }
         )
         trainer.save(args.out / "checkpoint.pt", bev, meta)
-        return scores(val_feats, val_mirrored, val) if final else (rec, None)
+        return (rec_all, pred) if final else (rec, None)
 
     def train_on(frames):
         for f in frames:
