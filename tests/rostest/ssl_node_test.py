@@ -24,7 +24,9 @@ proprio_node's.
 
 Extractor: a randomly initialised MobileNetSegmenter saved with seg_train.save_segmenter
 (no ``train-cnn`` run fits the time); its frozen random features separate the terrain looks
-well enough for the head to learn them.
+well enough for the head to learn them. Its head layers are random too, so the node retrains
+the whole head (``ssl/retrain: head``), not only the classifier (the default, over a trained
+extractor's head).
 """
 
 import ctypes
@@ -128,6 +130,7 @@ class SslNodeTest(unittest.TestCase):
                 f"_extractor:={cls.extractor}",
                 f"_checkpoint_path:={cls.ckpt}",
                 "_autosave_period:=20.0",
+                "_ssl/retrain:=head",  # the random extractor's own head layers hold nothing to keep
             ]
         )
         for srv in ("save", "load", "pause", "resume"):

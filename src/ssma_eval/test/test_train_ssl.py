@@ -77,7 +77,12 @@ def train_ssl(d, out, *runs, extra=()):
 
 def test_two_drives_train_one_head_that_learns_what_it_drove_over(drive):
     res, m = train_ssl(
-        drive, "two", drive["run"], drive["run"], extra=("--labels", "ground-truth", "--eval-every", "20")
+        drive,
+        "two",
+        drive["run"],
+        drive["run"],
+        # The whole head: the random extractor's head layers hold nothing a new classifier could use.
+        extra=("--labels", "ground-truth", "--eval-every", "20", "--retrain", "head"),
     )
     assert res.returncode == 0, res.stderr[-3000:]
     out = drive["root"] / "two"

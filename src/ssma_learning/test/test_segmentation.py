@@ -182,6 +182,34 @@ def test_training_is_deterministic():
     assert torch.equal(outs[0][1], outs[1][1])
 
 
+def test_weight_average_is_the_warm_ema_of_the_steps_weights():
+    """With ema_decay the model left trained is the moving average of the weights after each
+    step (parameters and BatchNorm statistics), with warm_ema's warm-up; the steps themselves
+    are those of plain training (one batch per epoch here, so epochs=k stops after step k)."""
+    images, masks = two_textures(4)
+
+    def trained(epochs, ema_decay=0.0):
+        torch.manual_seed(123)
+        model = MobileNetSegmenter(SegmentationConfig())
+        cfg = SegTrainConfig(epochs=epochs, batch_size=4, progress=False, seed=3, ema_decay=ema_decay)
+        train_segmenter(model, images, masks, cfg)
+        return {k: v.clone() for k, v in model.state_dict().items() if v.is_floating_point()}
+
+    steps = [trained(k) for k in (1, 2, 3)]
+    decay = 0.3
+    expected = dict(steps[0])  # the first update copies
+    for n, w in ((1, steps[1]), (2, steps[2])):
+        d = min(decay, n / (n + 3))
+        expected = {k: d * expected[k] + (1 - d) * w[k] for k in w}
+    got = trained(3, ema_decay=decay)
+    assert set(got) == set(expected)
+    for k in got:
+        assert torch.allclose(got[k], expected[k], atol=1e-6), k
+    assert not torch.allclose(got["classifier.weight"], steps[2]["classifier.weight"], atol=1e-6)
+    with pytest.raises(ValueError, match="ema_decay"):
+        SegTrainConfig(ema_decay=1.0)
+
+
 def test_checkpoint_round_trip_and_corrupt_file(tmp_path):
     torch.manual_seed(0)
     model = MobileNetSegmenter(SegmentationConfig(width_mult=0.5, head_channels=24, freeze_blocks=2)).eval()
@@ -231,6 +259,22 @@ def test_train_cnn_command_writes_every_output(tmp_path):
     assert len(metrics["history"]["val_loss"]["full"]) == 1
     assert {p.name for p in out.iterdir()} >= {"checkpoint.pt", "loss.png", "confusion.md", "overlay_00.png"}
     assert load_segmenter(out / "checkpoint.pt").bev == BevConfig(resolution=0.32)
+
+
+def test_train_cnn_command_refuses_a_bad_ema_decay_by_name(tmp_path, capsys):
+    import argparse
+
+    from ssma_learning.ros import cnn_command
+
+    parser = argparse.ArgumentParser()
+    cnn_command.add_arguments(parser)
+    args = parser.parse_args(
+        ["--train", str(tmp_path / "t.npz"), "--val", str(tmp_path / "v.npz"), "--out", str(tmp_path / "out")]
+        + ["--ema-decay", "1.5"]
+    )
+    assert cnn_command.run(args) == 2
+    assert "ema_decay" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 def test_several_mask_sets_are_scored_as_one_at_a_time():

@@ -50,7 +50,8 @@ def test_head_logits_on_cached_features_match_the_full_forward():
 
 
 def test_loss_and_weights_count_labeled_pixels_only():
-    trainer = SelfSupervisedTrainer(extractor(dropout=0.0), SslConfig(batch_size=1, steps_per_frame=1, flip=False))
+    cfg = SslConfig(batch_size=1, steps_per_frame=1, flip=False, retrain="head")
+    trainer = SelfSupervisedTrainer(extractor(dropout=0.0), cfg)
     images, masks = two_textures(1)
     mask = strips(masks)
     assert not trainer.add(images[0], np.full_like(mask[0], IGNORE))  # nothing labeled: not buffered
@@ -105,12 +106,44 @@ def test_training_moves_the_head_and_never_the_extractor():
     assert all(not p.requires_grad for p in trainer.model.features.parameters())
 
 
+@pytest.mark.parametrize("retrain", ["fuse", "classifier"])
+def test_retrain_keeps_the_rest_of_the_extractors_head_frozen(retrain):
+    """With ``retrain`` only that part of the head is fresh and trained; the modules before it
+    are the extractor's (weights and BatchNorm statistics) and stay so, in the moving average too."""
+    ext = extractor()
+    torch.manual_seed(7)
+    ext.fuse[1].running_mean.normal_()  # the extractor's head differs from a fresh one
+    kept = {"fuse": ("reduce_high", "reduce_low"), "classifier": ("reduce_high", "reduce_low", "fuse")}[retrain]
+    trainer = SelfSupervisedTrainer(ext, SslConfig(steps_per_frame=3, retrain=retrain))
+    fresh = SelfSupervisedTrainer(ext, SslConfig(steps_per_frame=3))
+    trained = [n for n in ("reduce_high", "reduce_low", "fuse", "classifier") if n not in kept]
+    assert torch.equal(trainer.model.classifier.weight, fresh.model.classifier.weight)  # re-initialised alike
+    before = {n: {k: v.clone() for k, v in getattr(trainer.model, n).state_dict().items()} for n in trained}
+    images, masks = two_textures(4, seed=2)
+    for img, m in zip(images, masks, strict=True):
+        trainer.add(img, m)
+        trainer.step()
+    for model in (trainer.model, trainer.output_model):
+        for name in kept:
+            for k, v in getattr(ext, name).state_dict().items():
+                assert torch.equal(getattr(model, name).state_dict()[k], v), (name, k)
+    assert {id(p) for p in trainer.head_params} == {
+        id(p) for n in trained for p in getattr(trainer.model, n).parameters()
+    }
+    for n in trained:
+        assert not all(torch.equal(getattr(trainer.model, n).state_dict()[k], v) for k, v in before[n].items()), n
+    with pytest.raises(ValueError, match="retrain"):
+        SslConfig(retrain="features")
+
+
 def test_head_learns_two_textures_from_partial_masks():
     torch.manual_seed(0)
     # The trained head itself (no moving average): this random extractor's features vary by
     # ~1e-7, so BatchNorm statistics converge from their initial 1.0 only within the last
     # steps, and an average over the recent ones still holds them (real features vary by ~1).
-    trainer = SelfSupervisedTrainer(extractor(), SslConfig(steps_per_frame=4, lr=3e-3, ema_decay=0.0))
+    # The whole head: the random extractor's head layers hold nothing a classifier could use.
+    cfg = SslConfig(steps_per_frame=4, lr=3e-3, ema_decay=0.0, retrain="head")
+    trainer = SelfSupervisedTrainer(extractor(), cfg)
     images, masks = two_textures(40, seed=4)
     for img, m in zip(images, strips(masks), strict=True):
         trainer.add(img, m)

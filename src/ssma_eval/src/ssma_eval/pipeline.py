@@ -430,6 +430,23 @@ def _snapshot_order(path: pathlib.Path) -> tuple:
     return (int(digits[-1]) if digits else 0, path.name)
 
 
+#: ssl_config.retrain of train-ssl's metrics -> what Table 2's combined column is
+RETRAINED = {
+    "classifier": "a fresh classifier (the supervised CNN's last, 1x1 layer, re-initialised) over the "
+    "rest of the supervised CNN, frozen (trained on the train worlds' ground truth, never on the "
+    "evaluation worlds)",
+    "fuse": "a fresh fusion layer and classifier over the supervised CNN's feature blocks and 1x1 reductions, frozen",
+    "head": "a fresh head (1x1 reductions, fusion layer, classifier) over the supervised CNN's "
+    "MobileNetV2 feature blocks, frozen",
+}
+
+
+def _retrained(run_dir: pathlib.Path) -> str:
+    ssl = _read_json(run_dir / "ssl" / "metrics.json") or {}
+    retrain = (ssl.get("ssl_config") or {}).get("retrain", "head")  # runs before the option: the head
+    return RETRAINED.get(retrain, f"the head's {retrain!r} part")
+
+
 def _rel(run_dir: pathlib.Path, path: pathlib.Path) -> str:
     return os.path.relpath(path, run_dir)
 
@@ -492,10 +509,10 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
             "- *Supervised LSTM*: the LSTM's online estimates along the evaluation drives, each "
             "against the ground-truth class (full) or the weak annotation (weak) under the vehicle's "
             "footprint at the estimate's time (see `ssma score-lstm --help`).\n"
-            "- *Combined self-supervised*: the head trained online during the self-supervised drive "
-            "from LSTM labels projected with their delay (frozen extractor of the supervised CNN; the "
-            "moving average of its weights at the end of the drive), on the same evaluation BEVs and "
-            "masks as the supervised CNN.\n"
+            f"- *Combined self-supervised*: {_retrained(run_dir)} trained online during the "
+            "self-supervised drive from LSTM labels projected with their delay (the moving average of "
+            "its weights at the end of the drive), on the same evaluation BEVs and masks as the "
+            "supervised CNN.\n"
             "- Both CNNs predict each BEV as the mean of its softmax and its mirror image's, mirrored "
             "back (as visual_node does).\n"
         )

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm import tqdm
 
 from ssma_learning.bev import BevConfig
@@ -54,6 +55,16 @@ class SegTrainConfig:
     #: per-epoch validation losses (the loss curve) on at most this many evenly spaced
     #: images of each set; the final metrics always use every image. 0: all
     val_curve_images: int = 256
+    #: > 0: the model returned (and saved) is an exponential moving average of the trained
+    #: weights and BatchNorm statistics, updated after every Adam step, with the warm-up of
+    #: :func:`warm_ema`; the per-epoch validation losses are the average's
+    ema_decay: float = 0.999
+
+    def __post_init__(self):
+        if not 0.0 <= self.brightness < 1.0:
+            raise ValueError(f"brightness must be in [0, 1), not {self.brightness}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in [0, 1), not {self.ema_decay}")
 
 
 class SegCheckpointError(RuntimeError):
@@ -172,6 +183,16 @@ def _val_groups(val: dict[str, tuple[np.ndarray, np.ndarray]], limit: int) -> li
     return out
 
 
+def warm_ema(decay: float):
+    """AveragedModel's multi_avg_fn: an EMA whose decay at the n-th update is min(decay, n / (n + 3))."""
+
+    def update(ema_params, model_params, n) -> None:
+        k = float(n)
+        get_ema_multi_avg_fn(min(decay, k / (k + 3.0)))(ema_params, model_params, n)
+
+    return update
+
+
 def _augment(x: torch.Tensor, y: torch.Tensor, cfg: SegTrainConfig, gen: torch.Generator):
     if cfg.flip:
         flip = torch.rand(len(x), generator=gen) < 0.5
@@ -203,6 +224,8 @@ def train_segmenter(
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(1, steps)) if cfg.schedule == "cosine" else None
     history = {"train_loss": [], "val_loss": {k: [] for k in (val or {})}, "class_weights": weights.tolist()}
     curve_sets = _val_groups(val or {}, cfg.val_curve_images)
+    ema = AveragedModel(model, multi_avg_fn=warm_ema(cfg.ema_decay), use_buffers=True) if cfg.ema_decay else None
+    scored = model if ema is None else ema.module
     bar = tqdm(range(cfg.epochs), desc="train-cnn", unit="epoch", file=sys.stderr, disable=not cfg.progress)
     for _ in bar:
         model.train()
@@ -217,14 +240,18 @@ def train_segmenter(
             opt.step()
             if sched is not None:
                 sched.step()
+            if ema is not None:
+                ema.update_parameters(model)
             total, n = total + loss.item() * len(idx), n + len(idx)
         history["train_loss"].append(total / max(n, 1))
         postfix = {"train": f"{history['train_loss'][-1]:.3f}"}
         for vi, masks_by_name in curve_sets:
-            for name, (loss, _) in evaluate_masks(model, vi, masks_by_name, weights, mirror=False).items():
+            for name, (loss, _) in evaluate_masks(scored, vi, masks_by_name, weights, mirror=False).items():
                 history["val_loss"][name].append(loss)
                 postfix[name] = f"{loss:.3f}"
         bar.set_postfix(postfix)
+    if ema is not None:
+        model.load_state_dict(ema.module.state_dict())
     model.eval()
     return history
 

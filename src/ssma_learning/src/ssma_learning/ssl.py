@@ -6,9 +6,18 @@ extractor. Here:
 
 - The extractor is the MobileNetV2 ``features`` of a segmenter trained by ``ssma
   train-cnn`` on other worlds (no ImageNet weights are available); it is copied in and
-  frozen, BatchNorm included (eval mode: its statistics do not drift either). The head
-  (``reduce_high``, ``reduce_low``, ``fuse``, ``classifier``) is re-initialised and
-  learns only from the projected labels.
+  frozen, BatchNorm included (eval mode: its statistics do not drift either). What is
+  re-initialised and learns only from the projected labels is ``retrain``: by default the
+  ``classifier`` (the last, 1x1 layer) alone, the rest of the supervised CNN's head
+  (``reduce_high``, ``reduce_low``, ``fuse``) frozen with the feature blocks; ``fuse`` the
+  fusion layer and the classifier; ``head`` all four. Measured with ``ssma train-ssl`` on
+  three scenario drives (two of the default worlds, one of other seeds; extractors trained
+  with a moving average of their weights), weak / full mean recall: the classifier
+  95.94 / 95.10, 95.03 / 93.36, 95.06 / 93.49; the whole head over the same extractors
+  94.05 / 92.63, 94.98 / 92.87, 93.64 / 91.87. A fresh head over 16x-subsampled features
+  fits the one world it drives in; a classifier over the supervised CNN's fused stride-4
+  features keeps what four other worlds taught them and learns only which of them means
+  which class here.
 - Because the extractor is frozen, each BEV frame goes through it once: the replay
   buffer holds its features (stride 4 and stride 16, float16), not the image, and every
   SGD step runs the head only — about 20x less CPU than full forward passes. With
@@ -44,11 +53,11 @@ import pathlib
 
 import numpy as np
 import torch
-from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+from torch.optim.swa_utils import AveragedModel
 
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
-from ssma_learning.seg_train import save_segmenter, segmentation_loss, weights_from_counts
+from ssma_learning.seg_train import save_segmenter, segmentation_loss, warm_ema, weights_from_counts
 from ssma_learning.segmentation import (
     CLASS_NAMES,
     FEATURE_BLOCKS,
@@ -57,6 +66,9 @@ from ssma_learning.segmentation import (
     MobileNetSegmenter,
     images_to_tensor,
 )
+
+#: SslConfig.retrain -> the head modules kept from the extractor (frozen)
+RETRAIN = {"head": (), "fuse": ("reduce_high", "reduce_low"), "classifier": ("reduce_high", "reduce_low", "fuse")}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,8 +84,13 @@ class SslConfig:
     half_features: bool = True  #: cache features as float16 (half the memory; logits differ by ~1e-3)
     ema_decay: float = 0.9995  #: per Adam step; > 0: predictions and checkpoints use the averaged head
     seed: int = 0
+    #: what is re-initialised and trained: "head" (reduce_high, reduce_low, fuse, classifier),
+    #: "fuse" (fuse, classifier) or "classifier"; the rest of the head is the extractor's, frozen
+    retrain: str = "classifier"
 
     def __post_init__(self):
+        if self.retrain not in RETRAIN:
+            raise ValueError(f"retrain must be one of {sorted(RETRAIN)}, not {self.retrain!r}")
         if self.buffer_size < 1 or self.batch_size < 1 or self.steps_per_frame < 0 or self.lr <= 0:
             raise ValueError("buffer_size and batch_size must be >= 1, steps_per_frame >= 0, lr > 0")
         if not 0.0 <= self.ema_decay < 1.0:
@@ -107,16 +124,6 @@ class _Item:
     counts: np.ndarray  #: labeled pixels per class
 
 
-def warm_ema(decay: float):
-    """AveragedModel's multi_avg_fn: an EMA whose decay at the n-th update is min(decay, n / (n + 3))."""
-
-    def update(ema_params, model_params, n) -> None:
-        k = float(n)
-        get_ema_multi_avg_fn(min(decay, k / (k + 3.0)))(ema_params, model_params, n)
-
-    return update
-
-
 class SelfSupervisedTrainer:
     """A fresh head over ``extractor``'s frozen feature blocks, trained online on partial masks."""
 
@@ -128,6 +135,10 @@ class SelfSupervisedTrainer:
         self.model = MobileNetSegmenter(seg_cfg)  # the head keeps its fresh initialisation
         self.model.features.load_state_dict(extractor.features.state_dict())
         self.model.freeze(FEATURE_BLOCKS)
+        self._kept = [getattr(self.model, name) for name in RETRAIN[cfg.retrain]]
+        for name, module in zip(RETRAIN[cfg.retrain], self._kept, strict=True):
+            module.load_state_dict(getattr(extractor, name).state_dict())
+            module.requires_grad_(False)
         self.num_classes = seg_cfg.num_classes
         self.head_params = [p for p in self.model.parameters() if p.requires_grad]
         self.opt = torch.optim.Adam(self.head_params, lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -219,6 +230,8 @@ class SelfSupervisedTrainer:
             return None
         weights = self.class_weights()
         self.model.train()  # the frozen blocks stay in eval mode (MobileNetSegmenter.train)
+        for module in self._kept:
+            module.eval()  # and so do the head's kept modules
         losses = []
         for _ in range(self._owed):
             feats, target = self._batch()

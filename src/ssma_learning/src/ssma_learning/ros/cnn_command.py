@@ -38,6 +38,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=8, metavar="N")
     parser.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
     parser.add_argument("--seed", type=int, default=0, metavar="N", help="seed of weights, batches, augmentation")
+    parser.add_argument(
+        "--ema-decay",
+        type=float,
+        metavar="D",
+        help="per-step decay of the moving average of the weights that is kept, in [0, 1); "
+        "0: the last weights (default: SegTrainConfig's)",
+    )
     parser.add_argument("--width-mult", type=float, default=0.5, metavar="W", help="MobileNetV2 width (default 0.5)")
     parser.add_argument("--freeze-blocks", type=int, default=0, metavar="N", help="first feature blocks kept fixed")
     parser.add_argument(
@@ -83,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(max(1, args.threads))
     try:
+        ema = {} if args.ema_decay is None else {"ema_decay": args.ema_decay}
+        cfg = SegTrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, **ema)
         train, val = _load(args.train), _load(args.val)
         seg_cfg = SegmentationConfig(
             width_mult=args.width_mult,
@@ -97,7 +106,6 @@ def run(args: argparse.Namespace) -> int:
     if not len(train["images"]) or not len(val["images"]):
         print("ssma train-cnn: no samples in --train or --val", file=sys.stderr)
         return 2
-    cfg = SegTrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     val_sets = {"full": (val["images"], val["full"]), "weak": (val["images"], val["weak"])}
     print(
         f"ssma train-cnn: {len(train['images'])} training BEVs ({args.labels} masks), "
@@ -117,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
         "labels": args.labels,
         "epochs": args.epochs,
         "seed": args.seed,
+        "ema_decay": cfg.ema_decay,
         "width_mult": args.width_mult,
         "freeze_blocks": args.freeze_blocks,
         "imagenet_weights": seg_cfg.imagenet_weights,

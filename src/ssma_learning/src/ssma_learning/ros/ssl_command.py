@@ -42,7 +42,7 @@ import numpy as np
 from ssma_learning.bev_labels import IGNORE
 from ssma_learning.label_projection import ProjectionConfig
 from ssma_learning.segmentation import MIRROR_AVERAGE
-from ssma_learning.ssl import SslConfig
+from ssma_learning.ssl import RETRAIN, SslConfig
 
 #: minutes_to_90pct: the first curve point reaching this share of the final mean recall
 SHARE_OF_FINAL = 0.9
@@ -82,6 +82,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--steps-per-frame", type=int, default=SslConfig.steps_per_frame, metavar="N", help="Adam steps per frame"
     )
     parser.add_argument("--lr", type=float, default=SslConfig.lr, help="head learning rate (Adam)")
+    parser.add_argument(
+        "--retrain",
+        choices=sorted(RETRAIN),
+        default=SslConfig.retrain,
+        help="the part of the head re-initialised and trained; the rest is the extractor's, frozen "
+        f"(default {SslConfig.retrain})",
+    )
     parser.add_argument(
         "--ema-decay",
         type=float,
@@ -362,6 +369,7 @@ def run(args: argparse.Namespace) -> int:
             lr=args.lr,
             ema_decay=args.ema_decay,
             seed=args.seed,
+            retrain=args.retrain,
         )
         proj_cfg = ProjectionConfig(min_confidence=args.min_confidence, min_share=args.min_share)
         if args.curve_frames < 0:
