@@ -115,9 +115,11 @@ def test_retrain_keeps_the_rest_of_the_extractors_head_frozen(retrain):
     ext.fuse[1].running_mean.normal_()  # the extractor's head differs from a fresh one
     kept = {"fuse": ("reduce_high", "reduce_low"), "classifier": ("reduce_high", "reduce_low", "fuse")}[retrain]
     trainer = SelfSupervisedTrainer(ext, SslConfig(steps_per_frame=3, retrain=retrain))
-    fresh = SelfSupervisedTrainer(ext, SslConfig(steps_per_frame=3))
     trained = [n for n in ("reduce_high", "reduce_low", "fuse", "classifier") if n not in kept]
-    assert torch.equal(trainer.model.classifier.weight, fresh.model.classifier.weight)  # re-initialised alike
+    # The fresh classifier starts at zero (every class equally likely), not at the extractor's.
+    assert not trainer.model.classifier.weight.any() and not trainer.model.classifier.bias.any()
+    whole = SelfSupervisedTrainer(ext, SslConfig(retrain="head"))
+    assert whole.model.classifier.weight.any()  # the whole head keeps its random start
     before = {n: {k: v.clone() for k, v in getattr(trainer.model, n).state_dict().items()} for n in trained}
     images, masks = two_textures(4, seed=2)
     for img, m in zip(images, masks, strict=True):

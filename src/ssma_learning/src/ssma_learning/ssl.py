@@ -13,7 +13,7 @@ extractor. Here:
   fusion layer and the classifier; ``head`` all four. Measured with ``ssma train-ssl`` on
   three scenario drives (two of the default worlds, one of other seeds; extractors trained
   with a moving average of their weights), weak / full mean recall: the classifier
-  95.94 / 95.10, 95.03 / 93.36, 95.06 / 93.49; the whole head over the same extractors
+  95.93 / 95.10, 95.02 / 93.37, 95.05 / 93.55; the whole head over the same extractors
   94.05 / 92.63, 94.98 / 92.87, 93.64 / 91.87. A fresh head over 16x-subsampled features
   fits the one world it drives in; a classifier over the supervised CNN's fused stride-4
   features keeps what four other worlds taught them and learns only which of them means
@@ -139,6 +139,13 @@ class SelfSupervisedTrainer:
         for name, module in zip(RETRAIN[cfg.retrain], self._kept, strict=True):
             module.load_state_dict(getattr(extractor, name).state_dict())
             module.requires_grad_(False)
+        if self._kept:
+            # A fresh classifier over the extractor's trained features starts at zero: every class
+            # equally likely everywhere. A random one is a random mapping of the extractor's
+            # clusters to the classes, and for one seed in six it is the right one (seed 0 scored
+            # 92 % before any label on run 14's extractor, 3-38 % for seeds 1-4).
+            torch.nn.init.zeros_(self.model.classifier.weight)
+            torch.nn.init.zeros_(self.model.classifier.bias)
         self.num_classes = seg_cfg.num_classes
         self.head_params = [p for p in self.model.parameters() if p.requires_grad]
         self.opt = torch.optim.Adam(self.head_params, lr=cfg.lr, weight_decay=cfg.weight_decay)
