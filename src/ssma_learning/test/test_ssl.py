@@ -160,7 +160,10 @@ def test_head_learns_two_textures_from_partial_masks():
 
 def test_ema_head_is_the_step_by_step_average_and_is_what_predicts_and_saves(tmp_path):
     decay = 0.55
-    trainer = SelfSupervisedTrainer(extractor(dropout=0.0), SslConfig(steps_per_frame=1, ema_decay=decay, flip=False))
+    # The whole head: a classifier started at zero has, after 5 steps, logits so close that the
+    # float16 cache and the full forward pass may break their ties differently.
+    cfg = SslConfig(steps_per_frame=1, ema_decay=decay, flip=False, retrain="head")
+    trainer = SelfSupervisedTrainer(extractor(dropout=0.0), cfg)
     images, masks = two_textures(5, seed=6)
     head = [k for k, _ in trainer.model.named_parameters() if not k.startswith("features.")]
     expected = None
