@@ -61,6 +61,8 @@ class SegTrainConfig:
     ema_decay: float = 0.999
 
     def __post_init__(self):
+        if self.schedule not in ("cosine", "constant"):
+            raise ValueError(f"schedule must be 'cosine' or 'constant', got {self.schedule!r}")
         if not 0.0 <= self.brightness < 1.0:
             raise ValueError(f"brightness must be in [0, 1), not {self.brightness}")
         if not 0.0 <= self.ema_decay < 1.0:
@@ -218,8 +220,6 @@ def train_segmenter(
     weights = class_weights(masks)
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-    if cfg.schedule not in ("cosine", "constant"):
-        raise ValueError(f"schedule must be 'cosine' or 'constant', got {cfg.schedule!r}")
     steps = cfg.epochs * -(-len(images) // cfg.batch_size)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(1, steps)) if cfg.schedule == "cosine" else None
     history = {"train_loss": [], "val_loss": {k: [] for k in (val or {})}, "class_weights": weights.tolist()}

@@ -125,7 +125,8 @@ class _Item:
 
 
 class SelfSupervisedTrainer:
-    """A fresh head over ``extractor``'s frozen feature blocks, trained online on partial masks."""
+    """A fresh classifier (``retrain``: or more of the head) over the rest of ``extractor``,
+    frozen, trained online on partial masks."""
 
     def __init__(self, extractor: MobileNetSegmenter, config: SslConfig | None = None):
         self.config = config or SslConfig()
