@@ -1,6 +1,7 @@
 """BEV dataset building: poses at frame stamps place the masks; spacing and saving."""
 
 import numpy as np
+import pytest
 from test_bev import BASE_HEIGHT, HEIGHT, WIDTH, camera
 from test_bev_labels import half_and_half
 
@@ -34,12 +35,43 @@ def test_drive_towards_a_border_moves_it_down_the_bev():
     assert labeled.sum() < (samples.full != IGNORE).sum()
 
 
+def test_frames_in_a_gap_of_the_odometry_or_across_a_teleport_get_no_pose():
+    """The recorder dropped the odometry from 3 s to 6 s while the vehicle turned round a
+    corner, and the driver teleported it at 8 s: a straight line across either would place
+    frames where the vehicle never was. Those frames are dropped and counted; the others
+    keep their interpolated poses."""
+    t = np.round(np.concatenate([np.arange(0, 150), np.arange(300, 500)]) * 0.02, 6)
+    x = np.where(t < 4.5, t, 4.5)  # east to (3, 0) ... then north from (4.5, 1.5)
+    y = np.where(t < 4.5, 0.0, t - 4.5)
+    x = np.where(t >= 8.0, x + 30.0, x)  # teleported 30 m east at 8 s
+    track = PoseTrack(t, x, y, np.zeros_like(t))
+    assert track.at(1.01) == pytest.approx((1.01, 0.0, 0.0))
+    assert track.at(7.0) == pytest.approx((4.5, 2.5, 0.0))
+    assert track.at(3.5) is None and track.at(5.9) is None  # inside the gap
+    assert track.at(7.99) is None  # between the last pose before the teleport and the first after
+    assert track.at(8.0) == pytest.approx((34.5, 3.5, 0.0))
+    assert track.gaps() == (1, pytest.approx(3.02))
+    assert PoseTrack(t, x, y, np.zeros_like(t), max_gap=5.0).at(4.5) == pytest.approx((3.745, 0.755, 0.0), abs=0.002)
+
+    K, T = camera()
+    proj = BevProjector(K, T, (WIDTH, HEIGHT), BevConfig(), ground_z=-BASE_HEIGHT)
+    gt = half_and_half()
+    image = np.full((HEIGHT, WIDTH, 3), 128, np.uint8)
+    frames = [(s, image) for s in np.arange(0.05, 10.0, 0.1)]
+    stats = {}
+    samples = build_bev_samples(frames, track, proj, gt, gt, stats=stats)
+    in_gap = [s for s, _ in frames if 2.98 < s < 6.0 or 7.98 < s < 8.0]
+    assert stats["frames_without_pose"] == len(in_gap) == 30
+    before = samples.stamps < 7.9  # after the teleport the vehicle is off this small map
+    assert np.allclose(samples.stamps[before], [s for s, _ in frames if s < 7.9 and s not in in_gap])
+
+
 def test_save_and_load_round_trip(tmp_path):
     K, T = camera()
     proj = BevProjector(K, T, (WIDTH, HEIGHT), BevConfig(), ground_z=-BASE_HEIGHT)
     gt = half_and_half()
     t = np.array([0.0, 1.0])
-    track = PoseTrack(t, np.array([-3.0, -2.0]), np.zeros(2), np.zeros(2))
+    track = PoseTrack(t, np.array([-3.0, -2.0]), np.zeros(2), np.zeros(2), max_gap=2.0)
     samples = build_bev_samples([(0.5, np.full((HEIGHT, WIDTH, 3), 7, np.uint8))], track, proj, gt, gt)
     path = save_bev_samples(samples, tmp_path / "bev" / "run.npz", {"world_seed": 3})
     back = load_bev_samples(path)

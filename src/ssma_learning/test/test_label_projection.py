@@ -165,7 +165,7 @@ def test_conflicting_votes_majority_or_nothing():
 
 def test_two_estimates_that_disagree_leave_a_tie_unlabeled_until_a_third_decides():
     cfg = BevConfig()
-    poses = PoseHistory()
+    poses = PoseHistory(max_gap=10.0)  # poses seconds apart: no gap to this test
     labeler = FrameLabeler(cfg, poses)
     poses.add(0.0, 0.0, 0.0, 0.0)
     labeler.add_frame(0.0)
@@ -221,7 +221,7 @@ def test_footprint_cells_cover_the_rectangle():
 
 
 def test_pose_history_interpolates_wraps_and_stays_bounded():
-    h = PoseHistory(horizon=1.0)
+    h = PoseHistory(horizon=1.0, max_gap=2.0)
     h.add(0.0, 0.0, 0.0, math.pi - 0.1)
     h.add(1.0, 2.0, 0.0, -math.pi + 0.1)  # across +-pi: the short way round
     x, y, yaw = h.at(0.5)
@@ -237,7 +237,12 @@ def test_pose_history_interpolates_wraps_and_stays_bounded():
     h.add(0.52, 0.03, 0.0, 0.0)
     h.add(0.54, 40.0, 0.0, 0.0)  # teleported: no path across the jump
     assert len(h) == 1 and h.resets == 2 and h.at(0.53) is None
-    dense = PoseHistory()
+    h.add(2.6, 40.5, 0.0, 0.0)  # 2.06 s without a pose (> max_gap): no path across the gap
+    assert len(h) == 1 and h.resets == 3 and h.gaps == 1 and h.at(1.5) is None
+    h.add(4.5, 41.0, 0.0, 0.0)  # 1.9 s: within this history's max_gap
+    assert len(h) == 2 and h.gaps == 1 and h.at(3.55) == pytest.approx((40.75, 0.0, 0.0))
+    assert PoseHistory().max_gap == 0.5
+    dense = PoseHistory(max_gap=2.0)
     dense.add(0.0, 0.0, 0.0, 0.0)
     dense.add(1.0, 1.0, 0.0, 0.0)
     path = dense.between(0.25, 1.0, 0.04)

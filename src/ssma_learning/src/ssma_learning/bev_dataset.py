@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import pathlib
 from collections.abc import Iterable
@@ -23,22 +24,41 @@ from ssma_learning.bev_labels import IGNORE, GroundTruthMap, full_mask
 
 @dataclasses.dataclass(frozen=True)
 class PoseTrack:
-    """Planar poses over time (map frame): t (n,), x, y, yaw (n,) with yaw unwrapped."""
+    """Planar poses over time (map frame): t (n,), x, y, yaw (n,) with yaw unwrapped.
+
+    A stamp between two poses more than ``max_gap`` s apart has no pose: a recorder under
+    load drops odometry for seconds at a time (measured: 7 gaps, 43 s of a 300 s bag), and
+    a straight line across such a gap places the frame where the vehicle never was, with
+    the ground-truth labels of that place. Nor between two poses farther apart than
+    ``max_speed`` allows (the simulator's driver teleported the vehicle)."""
 
     t: np.ndarray
     x: np.ndarray
     y: np.ndarray
     yaw: np.ndarray
+    max_gap: float = 0.5  #: s; the odometry is 50 Hz
+    max_speed: float = 10.0  #: m/s
 
     def at(self, stamp: float) -> tuple[float, float, float] | None:
-        """Pose at ``stamp`` by linear interpolation; None outside the track."""
+        """Pose at ``stamp`` by linear interpolation; None outside the track or across a gap."""
         if len(self.t) < 2 or stamp < self.t[0] or stamp > self.t[-1]:
             return None
-        return (
-            float(np.interp(stamp, self.t, self.x)),
-            float(np.interp(stamp, self.t, self.y)),
-            float(np.interp(stamp, self.t, np.unwrap(self.yaw))),
-        )
+        i = int(np.searchsorted(self.t, stamp))
+        if self.t[i] == stamp:
+            return float(self.x[i]), float(self.y[i]), float(self.yaw[i])
+        dt = self.t[i] - self.t[i - 1]
+        if dt > self.max_gap or math.hypot(self.x[i] - self.x[i - 1], self.y[i] - self.y[i - 1]) > (
+            self.max_speed * dt + 1e-3
+        ):
+            return None
+        f = 0.0 if dt <= 0 else (stamp - self.t[i - 1]) / dt
+        return tuple(float(v[i - 1] + f * (v[i] - v[i - 1])) for v in (self.x, self.y, self.yaw))
+
+    def gaps(self) -> tuple[int, float]:
+        """(number, total s) of the intervals that :meth:`at` refuses for their length."""
+        d = np.diff(self.t)
+        long = d > self.max_gap
+        return int(long.sum()), float(d[long].sum())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,14 +79,19 @@ def build_bev_samples(
     weak: GroundTruthMap,
     min_spacing: float = 0.0,
     min_labeled: float = 0.05,
+    stats: dict | None = None,
 ) -> BevSamples:
-    """BEV samples of (stamp, rgb image) frames. A frame is kept when the vehicle moved at
-    least ``min_spacing`` m since the last kept one and ``min_labeled`` of its cells are labeled."""
+    """BEV samples of (stamp, rgb image) frames. A frame is kept when the track has its pose
+    (:meth:`PoseTrack.at`), the vehicle moved at least ``min_spacing`` m since the last kept
+    one and ``min_labeled`` of its cells are labeled. ``stats`` (a dict) gets
+    ``frames_without_pose``: the frames dropped for a gap of the track (or outside it)."""
     cfg = projector.config
     out = {k: [] for k in ("images", "valid", "full", "weak", "stamps", "poses")}
     last = None
+    without_pose = 0
     for stamp, image in frames:
         pose = track.at(stamp)
+        without_pose += pose is None
         if pose is None or (last is not None and np.hypot(pose[0] - last[0], pose[1] - last[1]) < min_spacing):
             continue
         bev, valid = projector.project(image)
@@ -80,6 +105,8 @@ def build_bev_samples(
         out["stamps"].append(stamp)
         out["poses"].append(pose)
         last = pose
+    if stats is not None:
+        stats["frames_without_pose"] = without_pose
     rows, cols = cfg.rows, cfg.cols
     return BevSamples(
         images=np.asarray(out["images"], np.uint8).reshape(-1, rows, cols, 3),

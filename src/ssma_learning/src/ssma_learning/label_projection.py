@@ -83,17 +83,27 @@ class PoseHistory:
     Poses must come in time order; one older than the newest by more than ``tolerance``
     means the source restarted (a looped bag, a reset sim), and one farther from the newest
     than ``max_speed`` allows means the vehicle was moved (the simulator's driver teleports
-    it to a new start): both empty the history, so that no path is interpolated across.
+    it to a new start), and one more than ``max_gap`` s after the newest means the poses
+    stopped for a while (a recorder under load drops odometry for seconds; the vehicle
+    drove on meanwhile): all empty the history, so that no path is interpolated across.
     """
 
-    def __init__(self, horizon: float = 60.0, capacity: int = 20000, tolerance: float = 1e-6, max_speed: float = 10.0):
-        if horizon <= 0 or capacity < 2 or max_speed <= 0:
-            raise ValueError("horizon and max_speed must be > 0, capacity >= 2")
+    def __init__(
+        self,
+        horizon: float = 60.0,
+        capacity: int = 20000,
+        tolerance: float = 1e-6,
+        max_speed: float = 10.0,
+        max_gap: float = 0.5,
+    ):
+        if horizon <= 0 or capacity < 2 or max_speed <= 0 or max_gap <= 0:
+            raise ValueError("horizon, max_speed and max_gap must be > 0, capacity >= 2")
         self.horizon, self.capacity, self.tolerance = float(horizon), int(capacity), float(tolerance)
-        self.max_speed = float(max_speed)
+        self.max_speed, self.max_gap = float(max_speed), float(max_gap)
         self._data = np.empty((2 * self.capacity, 4))  # rows [lo, hi) are live: contiguous slices, no copies
         self._lo = self._hi = 0
-        self.resets = 0
+        self.resets = 0  #: times the history was emptied (time went back, a teleport, a gap)
+        self.gaps = 0  #: of which for a gap longer than max_gap
 
     def __len__(self) -> int:
         return self._hi - self._lo
@@ -117,9 +127,11 @@ class PoseHistory:
             last = self._data[self._hi - 1]
             if t <= last[0] and t >= last[0] - self.tolerance:
                 return False
-            if t < last[0] or math.hypot(x - last[1], y - last[2]) > self.max_speed * (t - last[0]) + 1e-3:
+            gap = bool(t - last[0] > self.max_gap)
+            if t < last[0] or gap or math.hypot(x - last[1], y - last[2]) > self.max_speed * (t - last[0]) + 1e-3:
                 self.clear()
                 self.resets += 1
+                self.gaps += int(gap)
             else:  # keep yaw continuous so that interpolation never goes the long way round
                 yaw = last[3] + math.remainder(yaw - last[3], 2 * math.pi)
         if self._hi == len(self._data):

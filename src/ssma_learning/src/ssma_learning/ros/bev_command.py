@@ -46,11 +46,27 @@ def build_run(run: pathlib.Path, out: pathlib.Path, config: BevConfig, spacing: 
     K, size, T = read_camera_geometry(bag)
     projector = BevProjector(K, T, size, config, ground_z=ground_z)
     frames = tqdm(iter_camera_frames(bag), desc=run.name, unit="frame", file=sys.stderr)
-    samples = build_bev_samples(frames, read_pose_track(bag), projector, gt, weak, min_spacing=spacing)
+    track = read_pose_track(bag)
+    stats = {}
+    samples = build_bev_samples(frames, track, projector, gt, weak, min_spacing=spacing, stats=stats)
+    n_gaps, gap_s = track.gaps()
+    if n_gaps:
+        print(
+            f"{run}: {n_gaps} gaps of the odometry longer than {track.max_gap:g} s ({gap_s:.1f} s in all): "
+            f"{stats['frames_without_pose']} camera frames without a pose, not used",
+            file=sys.stderr,
+        )
     save_bev_samples(
         samples,
         out / f"{run.name}.npz",
-        {"run": str(run), "world_seed": seed, "bev": config.__dict__, "spacing_m": spacing},
+        {
+            "run": str(run),
+            "world_seed": seed,
+            "bev": config.__dict__,
+            "spacing_m": spacing,
+            "odometry_gaps": {"count": n_gaps, "total_s": round(gap_s, 2), "max_gap_s": track.max_gap},
+            "frames_without_pose": stats["frames_without_pose"],
+        },
     )
     cv2.imwrite(str(out / f"{run.name}.weak_map.png"), weak.classes[::-1])
     return len(samples.stamps)

@@ -405,7 +405,7 @@ def run(args: argparse.Namespace) -> int:
     }
     curve, label_samples, drives = [], [], []
     labeler_stats: dict[str, int] = {}
-    lost_frames = 0
+    lost_frames = pose_gaps = 0
     minutes_before, distance_before = 0.0, 0.0  # of the drives already replayed
 
     def recalls(pred, masks):
@@ -524,10 +524,11 @@ def run(args: argparse.Namespace) -> int:
         )
         for k, v in labeler.stats.items():
             labeler_stats[k] = labeler_stats.get(k, 0) + v
+        pose_gaps += poses.gaps
         minutes_before += minutes
         distance_before += distance
     bar.close()
-    label_summary = {**stats.summary(labeler_stats), "frames_without_pose": lost_frames}
+    label_summary = {**stats.summary(labeler_stats), "frames_without_pose": lost_frames, "pose_gaps": pose_gaps}
     metrics = {
         "full": rec["full"],
         "weak": rec["weak"],

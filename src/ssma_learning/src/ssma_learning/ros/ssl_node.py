@@ -397,6 +397,8 @@ class SslNode(VisualNode):
             "paused": str(self.paused).lower(),
             "autosaves": self.autosaves,
             "poses": len(self.poses),
+            "pose_history_resets": self.poses.resets,  # time went back, a teleport or a gap
+            "pose_gaps": self.poses.gaps,  # no pose for more than max_gap s
         }
         for name, pixels in zip(CLASS_NAMES, t.counts, strict=False):
             values[f"buffer_pixels_{name}"] = int(pixels)  # labeled pixels per class in the replay buffer
