@@ -208,6 +208,33 @@ def test_stamp_order_releases_by_stamp_and_counts_late_messages():
     assert late == {"cam": 1}  # 8.8 s late, older than the frame already given
 
 
+def test_camera_frames_in_a_gap_of_the_bags_tf_are_not_segmented():
+    """The recorder dropped /tf from 2 s to 5 s: tf2 would place the frames of that time on
+    a straight line across the gap. They are counted, not segmented; the others are."""
+    from ssma_eval.estimates_bag import EstimatesConfig, _Writer
+
+    class Sink:
+        def write(self, *args, **kwargs):
+            pass
+
+    class NoEstimate:
+        def estimate(self):
+            return None
+
+    writer = _Writer(Sink(), NoEstimate(), {}, {}, EstimatesConfig(), "map")
+    writer.track = types.SimpleNamespace(add=lambda msg, static: None, xy=lambda *args: None)
+    segmented = []
+    writer._add_image = lambda stamp, msg: segmented.append(stamp)
+    tf = types.SimpleNamespace(transforms=[])
+    stream = [(round(k * 0.02, 6), "/tf", tf) for k in [*range(0, 101), *range(250, 301)]]
+    stream += [(round(0.05 + k * 0.1, 6), "/camera/image_raw", None) for k in range(60)]
+    for stamp, topic, msg in sorted(stream, key=lambda m: m[0]):
+        writer.add(stamp, topic, msg, None, None)
+    assert segmented == [round(0.05 + k * 0.1, 6) for k in [*range(0, 20), *range(50, 60)]]
+    assert writer.in_tf_gap == {"frames": 30, "estimates": 0}
+    assert not writer._in_tf_gap(1.01) and writer._in_tf_gap(3.0) and not writer._in_tf_gap(5.5)
+
+
 def test_input_accounting_counts_dropped_and_skipped():
     from ssma_eval.map_replay import input_accounting
 

@@ -20,6 +20,7 @@ estimate after the transform map_node looks up for it, as a live system without 
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import heapq
 import math
@@ -54,6 +55,10 @@ class EstimatesConfig:
     #: with a margin for map_node's TF listener at a fast replay
     visual_delay: float = 0.1
     max_lag: float = 3.0  #: s a message's bag time may trail its stamp (see stamp_order)
+    #: s: a camera frame or an estimate's pose between two /tf messages farther apart than
+    #: this is not written (counted in ``in_tf_gap``): a recorder under load drops transforms
+    #: for seconds, and tf2 would place the frame on a straight line across the gap
+    max_tf_gap: float = 0.5
     path_rate: float = 2.0  #: Hz of the driven path kept for the figure
     imu_topic: str = "/imu/data"
     state_topic: str = "/vehicle/state"
@@ -241,6 +246,9 @@ class _Writer:
         self.config, self.map_frame = config, map_frame
         self.track = _TfTrack()
         self.counts = {"/tf": 0, "/tf_static": 0, PROPRIO_TOPIC: 0, **{t: 0 for t in VISUAL_TOPICS.values()}}
+        self.in_tf_gap = {"frames": 0, "estimates": 0}
+        self.tf_stamps: list[float] = []  # of every /tf message so far (stamp order)
+        self.unbracketed: list[tuple] = []  # (stamp, msg) of frames newer than the newest /tf
         self.pending: list[tuple] = []  # (stamp, image) of frames waiting for the CNN
         self.path: list[tuple[float, float]] = []
         self.first = self.last = None
@@ -264,7 +272,9 @@ class _Writer:
                 self.next_tick = stamp
             while stamp >= self.next_tick:
                 est = self.estimator.estimate()
-                if est is not None:
+                if est is not None and self._in_tf_gap(0.5 * (est.window_start + est.stamp)):
+                    self.in_tf_gap["estimates"] += 1
+                elif est is not None:
                     self._write(
                         PROPRIO_TOPIC, mobility_estimate_msg(est, cfg.proprio_frame, self._pose_at), self.next_tick
                     )
@@ -273,6 +283,13 @@ class _Writer:
             self.track.add(msg, True)
             self._write(topic, msg, t.to_sec(), header)
         elif topic == "/tf":
+            self.tf_stamps.append(stamp)
+            while self.unbracketed and self.unbracketed[0][0] <= stamp:
+                frame_stamp, image = self.unbracketed.pop(0)
+                if self._in_tf_gap(frame_stamp):
+                    self.in_tf_gap["frames"] += 1
+                else:
+                    self._add_image(frame_stamp, image)
             self.track.add(msg, False)
             self._write(topic, msg, stamp, header)  # at its stamp: the replay's clock is the stamps'
             if self.next_path is None or stamp >= self.next_path:
@@ -288,7 +305,18 @@ class _Writer:
             fields["wheel_rpm"] = tuple(msg.wheel_rpm)
             self.estimator.add_state(stamp, fields)
         elif topic == cfg.image_topic:
-            self._add_image(stamp, msg)
+            if not self.tf_stamps or stamp - self.tf_stamps[-1] > cfg.max_tf_gap:
+                self.in_tf_gap["frames"] += 1  # in a gap whatever comes next
+            else:
+                self.unbracketed.append((stamp, msg))  # until the next /tf tells
+
+    def _in_tf_gap(self, stamp: float) -> bool:
+        """Whether the /tf messages on either side of ``stamp`` are more than max_tf_gap s
+        apart (False past the newest: not known yet, tf2 gives the newest)."""
+        i = bisect.bisect_left(self.tf_stamps, stamp)
+        if i == len(self.tf_stamps) or self.tf_stamps[i] == stamp:
+            return False
+        return i == 0 or self.tf_stamps[i] - self.tf_stamps[i - 1] > self.config.max_tf_gap
 
     def _add_image(self, stamp: float, msg) -> None:
         projector = next(iter(self.projectors.values()))
@@ -407,7 +435,7 @@ def write_estimates_bag(
         tmp.unlink(missing_ok=True)
         raise EstimatesError(f"{collect_bag}: cannot replay ({type(err).__name__}: {err})") from err
     tmp.replace(out_bag)
-    counts = dict(writer.counts, late=late)
+    counts = dict(writer.counts, late=late, in_tf_gap=writer.in_tf_gap)
     if counts[PROPRIO_TOPIC] == 0:
         print(f"ssma map-eval: warning: no LSTM estimate from {collect_bag} (too short?)", file=sys.stderr)
     return EstimatesResult(

@@ -220,8 +220,9 @@ def _write_estimates(args: argparse.Namespace, bag: pathlib.Path, config) -> dic
     return {
         "start": res.start,
         "end": res.end,
-        "counts": {k: v for k, v in res.counts.items() if k != "late"},
+        "counts": {k: v for k, v in res.counts.items() if k not in ("late", "in_tf_gap")},
         "late": res.counts["late"],
+        "in_tf_gap": res.counts["in_tf_gap"],
         "geometry": res.geometry,
         "visual_rate": config.visual_rate,
         "inputs": _inputs(args),

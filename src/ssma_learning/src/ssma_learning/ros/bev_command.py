@@ -52,7 +52,8 @@ def build_run(run: pathlib.Path, out: pathlib.Path, config: BevConfig, spacing: 
     n_gaps, gap_s = track.gaps()
     if n_gaps:
         print(
-            f"{run}: {n_gaps} gaps of the odometry longer than {track.max_gap:g} s ({gap_s:.1f} s in all): "
+            f"{run}: {n_gaps} gap{'s' if n_gaps > 1 else ''} of the odometry longer than {track.max_gap:g} s "
+            f"({gap_s:.1f} s in all): "
             f"{stats['frames_without_pose']} camera frames without a pose, not used",
             file=sys.stderr,
         )
