@@ -131,3 +131,25 @@ def test_report_says_what_is_missing(tmp_path):
     assert "| cnn | skipped | 0 | r |" in text
     assert "| train-11 | 11 | 100 | 2 |" in text
     assert text.count("Not produced") == 3  # Tables 1, 2 and 3
+
+
+def test_report_says_what_the_bev_datasets_lost_to_gaps_of_the_odometry(tmp_path):
+    bev = tmp_path / "bev"
+    bev.mkdir()
+    for name, count, seconds, frames in (("eval-31", 2, 4.4, 44), ("eval-32", 1, 1.0, 9)):
+        meta = {"odometry_gaps": {"count": count, "total_s": seconds}, "frames_without_pose": frames}
+        (bev / f"{name}.json").write_text(json.dumps(meta))
+    (bev / "train-11.json").write_text(json.dumps({"odometry_gaps": {"count": 0, "total_s": 0.0}}))
+    (bev / "train-12.json").write_text(json.dumps({"samples": 3}))  # written before the gaps were recorded
+    row = {"low": 1.0, "medium": 2.0, "high": 3.0, "mean": 2.0}
+    summary = {
+        "config": json.loads(json.dumps(PipelineConfig().__dict__)),
+        "stages": {},
+        "wall_time_s": 1.0,
+        "worlds": {},
+        "table2": {m: {"cnn": row, "lstm": row, "combined": row} for m in ("weak", "full")},
+    }
+    text = pipeline.write_report(tmp_path, summary).read_text()
+    assert "evaluation drives had 3 gaps of the recorded odometry longer than 0.5 s (5.4 s in all)" in text
+    assert "their 53 camera frames have no pose and are not used" in text
+    assert "the train drives: no gap of the recorded odometry" in text

@@ -447,6 +447,22 @@ def _retrained(run_dir: pathlib.Path) -> str:
     return RETRAINED.get(retrain, f"the head's {retrain!r} part")
 
 
+def _pose_gaps(run_dir: pathlib.Path, kind: str) -> str:
+    """What the BEV datasets of ``kind`` ("train", "eval") lost to gaps of the recorded odometry."""
+    gaps = seconds = frames = 0
+    for meta in sorted((run_dir / "bev").glob(f"{kind}-*.json")):
+        info = _read_json(meta) or {}
+        gaps += (info.get("odometry_gaps") or {}).get("count", 0)
+        seconds += (info.get("odometry_gaps") or {}).get("total_s", 0.0)
+        frames += info.get("frames_without_pose", 0)
+    if not gaps:
+        return "no gap of the recorded odometry longer than 0.5 s"
+    return (
+        f"{gaps} gap{'s' if gaps > 1 else ''} of the recorded odometry longer than 0.5 s "
+        f"({seconds:.1f} s in all); their {frames} camera frames have no pose and are not used"
+    )
+
+
 def _rel(run_dir: pathlib.Path, path: pathlib.Path) -> str:
     return os.path.relpath(path, run_dir)
 
@@ -515,6 +531,9 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
             "supervised CNN.\n"
             "- Both CNNs predict each BEV as the mean of its softmax and its mirror image's, mirrored "
             "back (as visual_node does).\n"
+            f"- The evaluation BEVs are one frame per {cfg.get('eval_spacing', 0.25)} m driven; the "
+            f"evaluation drives had {_pose_gaps(run_dir, 'eval')} (the train drives: "
+            f"{_pose_gaps(run_dir, 'train')}).\n"
         )
     else:
         r.append("Not produced (see the cnn, ssl and lstm-score stages).\n")
