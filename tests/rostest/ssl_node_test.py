@@ -383,6 +383,7 @@ class SslNodeTest(unittest.TestCase):
             "extractor": ["__name:=bad_ssl1"],
             str(corrupt): ["__name:=bad_ssl2", f"_extractor:={corrupt}"],
             "train_budget": ["__name:=bad_ssl3", f"_extractor:={self.extractor}", "_train_budget:=1.5"],
+            "max_pose_gap": ["__name:=bad_ssl4", f"_extractor:={self.extractor}", "_max_pose_gap:=0.01"],
         }
         procs = {
             key: start(

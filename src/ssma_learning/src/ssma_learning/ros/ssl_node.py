@@ -83,6 +83,9 @@ class SslNodeConfig:
     map_frame: str = "map"  #: the pose history's fixed frame
     base_frame: str = "base_link"  #: the vehicle's frame, and the frame of the BEV outputs
     pose_rate: float = 50.0  #: Hz of ROS time at which TF map_frame -> base_frame is sampled
+    #: s without a new pose after which the pose history starts afresh (no path is
+    #: interpolated across a gap; ``PoseHistory.max_gap``); at least two pose periods
+    max_pose_gap: float = 0.5
     spacing: float = 0.5  #: m driven between frames handed to the labeler (as ssma train-ssl)
     turn: float = 0.2  #: or rad turned
     ground_z: float = -0.17  #: m, flat ground in base_frame (base_link at axle height)
@@ -92,11 +95,16 @@ class SslNodeConfig:
     mirror_average: bool = MIRROR_AVERAGE  #: as visual_node's ~mirror_average
 
     def __post_init__(self):
-        for name in ("pose_rate", "spacing", "turn", "max_window", "autosave_period", "ground_z"):
+        for name in ("pose_rate", "max_pose_gap", "spacing", "turn", "max_window", "autosave_period", "ground_z"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
         if self.pose_rate <= 0 or self.spacing < 0 or self.turn < 0 or self.max_window <= 0:
             raise ValueError("pose_rate and max_window must be > 0, spacing and turn >= 0")
+        if self.max_pose_gap < 2.0 / self.pose_rate:
+            raise ValueError(
+                f"max_pose_gap ({self.max_pose_gap} s) must be at least two periods of pose_rate "
+                f"({self.pose_rate} Hz): every pose would start the history afresh"
+            )
         if self.autosave_period < 0:
             raise ValueError(f"autosave_period must be >= 0 (0: off), got {self.autosave_period}")
         if not 0 < self.train_budget <= 1:
@@ -168,7 +176,7 @@ class SslNode(VisualNode):
         self.meta = {"extractor": cfg.extractor, "node": ns, "ssl_config": dataclasses.asdict(ssl_cfg)}
         # Labeling side: the pose timer's thread alone; the callbacks only push into `events`, under `lock`.
         self.lock = threading.Lock()
-        self.poses = PoseHistory()
+        self.poses = PoseHistory(max_gap=cfg.max_pose_gap)
         self.labeler = FrameLabeler(self.config, self.poses, proj_cfg)
         self.selector = FrameSelector(cfg.spacing, cfg.turn)
         self.events: list = []  # heap of (stamp, seq, kind, payload)
