@@ -2,6 +2,8 @@
 
 #include <filesystem>
 #include <functional>
+#include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <stdexcept>
@@ -21,6 +23,24 @@ cv::Mat toImage(const World& w, const std::vector<int8_t>& grid) {
   for (int iy = 0; iy < w.ny; ++iy)
     for (int ix = 0; ix < w.nx; ++ix)
       img.at<uint8_t>(w.ny - 1 - iy, ix) = static_cast<uint8_t>(grid[static_cast<size_t>(iy) * w.nx + ix]);
+  return img;
+}
+
+/// 16-bit image of the heightfield (without micro-roughness): (h - offset) / kHeightScale,
+/// row 0 at the largest y as the class images.
+constexpr double kHeightScale = 0.001;  // m per unit: mm
+
+cv::Mat heightImage(const World& w, double* offset) {
+  const auto [lo, hi] = std::minmax_element(w.heights.begin(), w.heights.end());
+  *offset = w.heights.empty() ? 0.0 : std::floor(static_cast<double>(*lo) * 1000.0) / 1000.0;
+  if (!w.heights.empty() && (*hi - *offset) / kHeightScale > 65535.0)
+    throw std::runtime_error("heights span more than 65.5 m: not representable in terrain_height.png");
+  cv::Mat img(w.ny, w.nx, CV_16UC1);
+  for (int iy = 0; iy < w.ny; ++iy)
+    for (int ix = 0; ix < w.nx; ++ix) {
+      const double h = w.heights[static_cast<size_t>(iy) * w.nx + ix];
+      img.at<uint16_t>(w.ny - 1 - iy, ix) = static_cast<uint16_t>(std::lround((h - *offset) / kHeightScale));
+    }
   return img;
 }
 
@@ -45,6 +65,9 @@ void saveGroundTruth(const World& w, const std::string& dir_name) {
   writeAtomically(dir / "terrain_class.png", [&](const std::string& p) { return cv::imwrite(p, cls); });
   writeAtomically(dir / "terrain_class_color.png", [&](const std::string& p) { return cv::imwrite(p, color); });
   writeAtomically(dir / "terrain_type.png", [&](const std::string& p) { return cv::imwrite(p, type); });
+  double height_offset = 0.0;
+  const cv::Mat height = heightImage(w, &height_offset);
+  writeAtomically(dir / "terrain_height.png", [&](const std::string& p) { return cv::imwrite(p, height); });
   writeAtomically(dir / "terrain.yaml", [&](const std::string& p) {
     std::ofstream out(p);
     out << "# Ground truth of one SSMA world. Image row 0 is the largest y (map_server layout);\n"
@@ -55,6 +78,9 @@ void saveGroundTruth(const World& w, const std::string& dir_name) {
     out << "origin_x: " << w.origin_x << "\norigin_y: " << w.origin_y << "\n";
     out << "width: " << w.nx << "\nheight: " << w.ny << "\n";
     out << "class_image: terrain_class.png\ntype_image: terrain_type.png\n";
+    out << "# terrain_height.png: 16-bit, height (m, without micro-roughness) = height_offset + value * height_scale\n";
+    out << "height_image: terrain_height.png\nheight_offset: " << height_offset << "\nheight_scale: " << kHeightScale
+        << "\n";
     out << "classes: {0: low, 1: medium, 2: high, 100: obstacle}\n";
     out << "types:\n";
     for (size_t i = 0; i < w.types.size(); ++i)

@@ -1,9 +1,10 @@
 #include <gtest/gtest.h>
-
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <set>
+#include <yaml-cpp/yaml.h>
 
 #include "sim_test_utils.h"
 #include "ssma_sim/ground_truth_io.h"
@@ -145,6 +146,22 @@ TEST(World, GroundTruthFilesRoundTrip) {
       EXPECT_EQ(cls.at<uint8_t>(w.ny - 1 - iy, ix), static_cast<uint8_t>(grid[iy * w.nx + ix]));
   EXPECT_TRUE(std::filesystem::exists(dir + "/terrain.yaml"));
   EXPECT_TRUE(std::filesystem::exists(dir + "/terrain_class_color.png"));
+  // Heights: 16-bit mm above height_offset, the same layout as the class image.
+  const cv::Mat h = cv::imread(dir + "/terrain_height.png", cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(h.type(), CV_16UC1);
+  ASSERT_EQ(h.cols, w.nx);
+  ASSERT_EQ(h.rows, w.ny);
+  const YAML::Node meta = YAML::LoadFile(dir + "/terrain.yaml");
+  const double offset = meta["height_offset"].as<double>(), scale = meta["height_scale"].as<double>();
+  EXPECT_EQ(meta["height_image"].as<std::string>(), "terrain_height.png");
+  double spread = 0.0;
+  for (int iy = 0; iy < w.ny; iy += 23)
+    for (int ix = 0; ix < w.nx; ix += 29) {
+      const double expected = w.heights[static_cast<size_t>(iy) * w.nx + ix];
+      EXPECT_NEAR(offset + scale * h.at<uint16_t>(w.ny - 1 - iy, ix), expected, 0.0006);
+      spread = std::max(spread, std::abs(expected - w.heights[0]));
+    }
+  EXPECT_GT(spread, 0.05);  // a hilly world: the check above is not of a constant
   EXPECT_FALSE(std::filesystem::exists(dir + "/terrain.yaml.tmp.yaml"));
 }
 
