@@ -1,10 +1,10 @@
 #include "ssma_sim/ground_truth_io.h"
 
-#include <filesystem>
-#include <functional>
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
+#include <functional>
 #include <opencv2/imgcodecs.hpp>
 #include <stdexcept>
 
@@ -32,7 +32,7 @@ constexpr double kHeightScale = 0.001;  // m per unit: mm
 
 cv::Mat heightImage(const World& w, double* offset) {
   const auto [lo, hi] = std::minmax_element(w.heights.begin(), w.heights.end());
-  *offset = w.heights.empty() ? 0.0 : std::floor(static_cast<double>(*lo) * 1000.0) / 1000.0;
+  *offset = w.heights.empty() ? 0.0 : std::floor(*lo / kHeightScale) * kHeightScale;
   if (!w.heights.empty() && (*hi - *offset) / kHeightScale > 65535.0)
     throw std::runtime_error("heights span more than 65.5 m: not representable in terrain_height.png");
   cv::Mat img(w.ny, w.nx, CV_16UC1);

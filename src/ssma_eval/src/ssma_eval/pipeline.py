@@ -450,15 +450,18 @@ def _retrained(run_dir: pathlib.Path) -> str:
 def _pose_gaps(run_dir: pathlib.Path, kind: str) -> str:
     """What the BEV datasets of ``kind`` ("train", "eval") lost to gaps of the recorded odometry."""
     gaps = seconds = frames = 0
+    max_gap = 0.5  # PoseTrack's default, for datasets that do not say
     for meta in sorted((run_dir / "bev").glob(f"{kind}-*.json")):
         info = _read_json(meta) or {}
-        gaps += (info.get("odometry_gaps") or {}).get("count", 0)
-        seconds += (info.get("odometry_gaps") or {}).get("total_s", 0.0)
+        odometry = info.get("odometry_gaps") or {}
+        gaps += odometry.get("count", 0)
+        seconds += odometry.get("total_s", 0.0)
+        max_gap = odometry.get("max_gap_s", max_gap)
         frames += info.get("frames_without_pose", 0)
     if not gaps:
-        return "no gap of the recorded odometry longer than 0.5 s"
+        return f"no gap of the recorded odometry longer than {max_gap:g} s"
     return (
-        f"{gaps} gap{'s' if gaps > 1 else ''} of the recorded odometry longer than 0.5 s "
+        f"{gaps} gap{'s' if gaps > 1 else ''} of the recorded odometry longer than {max_gap:g} s "
         f"({seconds:.1f} s in all); their {frames} camera frames have no pose and are not used"
     )
 

@@ -51,7 +51,7 @@ class PoseTrack:
             self.max_speed * dt + 1e-3
         ):
             return None
-        f = 0.0 if dt <= 0 else (stamp - self.t[i - 1]) / dt
+        f = (stamp - self.t[i - 1]) / dt  # > 0: t[i - 1] < stamp < t[i]
         return tuple(float(v[i - 1] + f * (v[i] - v[i - 1])) for v in (self.x, self.y, self.yaw))
 
     def gaps(self) -> tuple[int, float]:
