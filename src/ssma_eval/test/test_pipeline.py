@@ -153,3 +153,9 @@ def test_report_says_what_the_bev_datasets_lost_to_gaps_of_the_odometry(tmp_path
     assert "evaluation drives had 3 gaps of the recorded odometry longer than 0.5 s (5.4 s in all)" in text
     assert "their 53 camera frames have no pose and are not used" in text
     assert "the train drives: no gap of the recorded odometry" in text
+    assert "takes the class under the cell's flat point" in text  # datasets that do not say: planar
+    for name in ("eval-31", "eval-32"):
+        meta = json.loads((bev / f"{name}.json").read_text())
+        (bev / f"{name}.json").write_text(json.dumps({**meta, "masks": "terrain ray cast"}))
+    text = pipeline.write_report(tmp_path, summary).read_text()
+    assert "takes the class where the cell's camera ray meets the terrain" in text

@@ -65,6 +65,8 @@ def drive(tmp_path_factory):
     assert bev.returncode == 0, bev.stderr[-2000:]
     val = root / "bev" / f"{run.name}.npz"
     assert val.is_file()
+    # The simulator saved the terrain's heights: the masks follow the camera rays onto them.
+    assert json.loads(val.with_suffix(".json").read_text())["masks"] == "terrain ray cast"
     return {"root": root, "run": run, "lstm": lstm, "extractor": extractor, "val": val}
 
 

@@ -1,9 +1,11 @@
 """BEV dataset building: poses at frame stamps place the masks; spacing and saving."""
 
+import math
+
 import numpy as np
 import pytest
 from test_bev import BASE_HEIGHT, HEIGHT, WIDTH, camera
-from test_bev_labels import half_and_half
+from test_bev_labels import BORDER_X, CAMERA, half_and_half, step_world
 
 from ssma_learning.bev import BevConfig, BevProjector
 from ssma_learning.bev_dataset import PoseTrack, build_bev_samples, load_bev_samples, save_bev_samples
@@ -64,6 +66,47 @@ def test_frames_in_a_gap_of_the_odometry_or_across_a_teleport_get_no_pose():
     assert stats["frames_without_pose"] == len(in_gap) == 30
     before = samples.stamps < 7.9  # after the teleport the vehicle is off this small map
     assert np.allclose(samples.stamps[before], [s for s, _ in frames if s < 7.9 and s not in in_gap])
+
+
+def test_the_6dof_pose_interpolates_and_shares_the_gaps_of_the_planar_one():
+    t = np.round(np.concatenate([np.arange(0, 51), np.arange(100, 151)]) * 0.02, 6)  # a gap 1 -> 2 s
+    pitch = np.radians(10.0) * t  # nose down, 10 deg/s
+    quat = np.stack([np.zeros_like(t), np.sin(pitch / 2), np.zeros_like(t), np.cos(pitch / 2)], 1)
+    quat[1::2] *= -1  # q and -q are one rotation: interpolation must not pass through zero
+    track = PoseTrack(t, t.copy(), np.zeros_like(t), np.zeros_like(t), z=0.5 * t, quat=quat)
+    m = track.matrix_at(0.51)
+    assert m[:3, 3] == pytest.approx((0.51, 0.0, 0.255))
+    assert math.degrees(math.atan2(m[0, 2], m[0, 0])) == pytest.approx(5.1, abs=1e-3)  # pitch
+    assert np.allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3))
+    assert track.matrix_at(0.0)[:3, 3] == pytest.approx((0.0, 0.0, 0.0))
+    assert track.matrix_at(1.5) is None and track.at(1.5) is None  # in the gap
+    assert PoseTrack(t, t, np.zeros_like(t), np.zeros_like(t)).matrix_at(0.5) is None  # planar only
+
+
+def test_masks_follow_the_camera_rays_onto_the_terrain_heights():
+    """Level on the flat part, facing a 0.3 m plateau whose border lies at 6 m: the camera
+    sees the border 8.49 m ahead (test_bev_labels), where the cast masks put it."""
+    K, T = camera()
+    assert np.allclose(T[:3, 3], CAMERA)
+    cfg = BevConfig()
+    proj = BevProjector(K, T, (WIDTH, HEIGHT), cfg, ground_z=-BASE_HEIGHT)
+    terrain, gt = step_world()
+    t = np.linspace(0.0, 1.0, 51)
+    level = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))
+    zero = np.zeros_like(t)
+    track = PoseTrack(t, zero, zero, zero, z=zero + BASE_HEIGHT, quat=level)
+    frames = [(0.5, np.full((HEIGHT, WIDTH, 3), 128, np.uint8))]
+    cast = build_bev_samples(frames, track, proj, gt, gt, terrain=terrain)
+    planar = build_bev_samples(frames, track, proj, gt, gt)
+    xs, _ = cfg.cell_centres()
+    valid = cast.valid[0]
+    shown_at = CAMERA[0] + (BORDER_X - CAMERA[0]) * 0.95 / 0.65
+    assert np.all(cast.full[0][valid & (xs < shown_at - 0.1)] == 0)
+    assert np.all(cast.full[0][valid & (xs > shown_at + 0.1)] == 2)
+    assert np.array_equal(cast.weak, cast.full)  # the same cells, looked up in the same map here
+    assert np.all(planar.full[0][valid & (xs > BORDER_X + 0.1)] == 2)
+    with pytest.raises(ValueError, match="z and orientation"):
+        build_bev_samples(frames, PoseTrack(t, zero, zero, zero), proj, gt, gt, terrain=terrain)
 
 
 def test_save_and_load_round_trip(tmp_path):

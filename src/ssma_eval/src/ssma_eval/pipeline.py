@@ -466,6 +466,19 @@ def _pose_gaps(run_dir: pathlib.Path, kind: str) -> str:
     )
 
 
+def _mask_cells(run_dir: pathlib.Path) -> str:
+    """Where the evaluation BEVs' masks take each cell's class (bev-dataset's "masks")."""
+    kinds = {(_read_json(m) or {}).get("masks", "planar") for m in (run_dir / "bev").glob("eval-*.json")}
+    if kinds == {"terrain ray cast"}:
+        return (
+            "the class where the cell's camera ray meets the terrain, under the vehicle's 6-DoF "
+            "ground-truth pose and the world's heights"
+        )
+    if kinds == {"planar"}:
+        return "the class under the cell's flat point, with the vehicle's planar pose (flat ground)"
+    return "cast onto the terrain's heights where the world has them, else under the flat point"
+
+
 def _rel(run_dir: pathlib.Path, path: pathlib.Path) -> str:
     return os.path.relpath(path, run_dir)
 
@@ -524,7 +537,8 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
             "- *Supervised CNN*: the segmentation CNN trained on the train worlds' ground-truth "
             "masks, on the evaluation worlds' BEV images, against their full masks (every visible "
             "cell's ground-truth class) and their weak masks (coarse hand-drawn-like annotation, "
-            "unlabeled gaps not scored); pixels counted.\n"
+            "unlabeled gaps not scored); pixels counted. A cell of either mask takes "
+            f"{_mask_cells(run_dir)}.\n"
             "- *Supervised LSTM*: the LSTM's online estimates along the evaluation drives, each "
             "against the ground-truth class (full) or the weak annotation (weak) under the vehicle's "
             "footprint at the estimate's time (see `ssma score-lstm --help`).\n"

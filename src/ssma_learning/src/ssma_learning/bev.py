@@ -90,6 +90,8 @@ class BevProjector:
         self._R = T[:3, :3].T
         self._t = -self._R @ T[:3, 3]
         self.width, self.height = int(image_size[0]), int(image_size[1])
+        self.ground_z = float(ground_z)
+        self.camera_origin = T[:3, 3].copy()  #: the camera's origin in base_link
         self._flat = self._maps(np.full((self.config.rows, self.config.cols), float(ground_z)))
 
     def _maps(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

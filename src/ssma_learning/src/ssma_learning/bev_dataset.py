@@ -5,6 +5,14 @@ the ground-truth odometry) places the BEV grid on the world; the image is warped
 a ``BevProjector`` and the masks are looked up in the world's ground-truth class map
 (full) and in its weak annotation (``weak_class_map``). Cells outside the camera's
 view are IGNORE in both masks.
+
+Where the world's heights are known (``TerrainHeights``) and the track has the full
+6-DoF pose, each cell takes the class where its camera ray meets the terrain
+(``cells_on_terrain``); otherwise the class under its flat point with the planar pose.
+Measured on a default scenario's evaluation worlds (run 17, its supervised CNN), the
+planar masks disagreed with what tilted frames show: the CNN's pixel error grew from
+3.1 % below 1 deg of roll and pitch to 9.3 % at 3-5 deg against the planar masks, and
+stayed at 1.8-3.5 % at every tilt against the ray-cast ones (5.33 % -> 2.84 % overall).
 """
 
 from __future__ import annotations
@@ -19,12 +27,13 @@ from collections.abc import Iterable
 import numpy as np
 
 from ssma_learning.bev import BevProjector
-from ssma_learning.bev_labels import IGNORE, GroundTruthMap, full_mask
+from ssma_learning.bev_labels import IGNORE, GroundTruthMap, TerrainHeights, cells_on_terrain, full_mask
 
 
 @dataclasses.dataclass(frozen=True)
 class PoseTrack:
-    """Planar poses over time (map frame): t (n,), x, y, yaw (n,) with yaw unwrapped.
+    """Poses over time (map frame): t (n,), x, y, yaw (n,) with yaw unwrapped; optionally z (n,)
+    and the orientation quaternions ``quat`` (n, 4: x, y, z, w) for the 6-DoF pose.
 
     A stamp between two poses more than ``max_gap`` s apart has no pose: a recorder under
     load drops odometry for seconds at a time (measured: 7 gaps, 43 s of a 300 s bag), and
@@ -38,21 +47,57 @@ class PoseTrack:
     yaw: np.ndarray
     max_gap: float = 0.5  #: s; the odometry is 50 Hz
     max_speed: float = 10.0  #: m/s
+    z: np.ndarray | None = None
+    quat: np.ndarray | None = None
 
-    def at(self, stamp: float) -> tuple[float, float, float] | None:
-        """Pose at ``stamp`` by linear interpolation; None outside the track or across a gap."""
+    @property
+    def has_3d(self) -> bool:
+        return self.z is not None and self.quat is not None
+
+    def _bracket(self, stamp: float) -> tuple[int, float] | None:
+        """(i, f): the pose at ``stamp`` is f of the way from sample i - 1 to sample i."""
         if len(self.t) < 2 or stamp < self.t[0] or stamp > self.t[-1]:
             return None
         i = int(np.searchsorted(self.t, stamp))
         if self.t[i] == stamp:
-            return float(self.x[i]), float(self.y[i]), float(self.yaw[i])
+            return max(i, 1), 1.0 if i > 0 else 0.0
         dt = self.t[i] - self.t[i - 1]
         if dt > self.max_gap or math.hypot(self.x[i] - self.x[i - 1], self.y[i] - self.y[i - 1]) > (
             self.max_speed * dt + 1e-3
         ):
             return None
-        f = (stamp - self.t[i - 1]) / dt  # > 0: t[i - 1] < stamp < t[i]
+        return i, (stamp - self.t[i - 1]) / dt  # > 0: t[i - 1] < stamp < t[i]
+
+    def at(self, stamp: float) -> tuple[float, float, float] | None:
+        """Pose at ``stamp`` by linear interpolation; None outside the track or across a gap."""
+        b = self._bracket(stamp)
+        if b is None:
+            return None
+        i, f = b
+        if f == 1.0 or f == 0.0:
+            j = i if f == 1.0 else i - 1
+            return float(self.x[j]), float(self.y[j]), float(self.yaw[j])
         return tuple(float(v[i - 1] + f * (v[i] - v[i - 1])) for v in (self.x, self.y, self.yaw))
+
+    def matrix_at(self, stamp: float) -> np.ndarray | None:
+        """4x4 pose of base_link in the map at ``stamp`` (position interpolated linearly, the
+        quaternion normalised-linearly: samples 20 ms apart); None where :meth:`at` is None
+        or the track has no 6-DoF pose."""
+        b = self._bracket(stamp) if self.has_3d else None
+        if b is None:
+            return None
+        i, f = b
+        q0, q1 = self.quat[i - 1], self.quat[i]
+        q = (1 - f) * q0 + f * (q1 if np.dot(q0, q1) >= 0 else -q1)
+        x, y, z, w = q / np.linalg.norm(q)
+        m = np.eye(4)
+        m[:3, :3] = [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+        m[:3, 3] = [v[i - 1] + f * (v[i] - v[i - 1]) for v in (self.x, self.y, self.z)]
+        return m
 
     def gaps(self) -> tuple[int, float]:
         """(number, total s) of the intervals that :meth:`at` refuses for their length."""
@@ -80,11 +125,15 @@ def build_bev_samples(
     min_spacing: float = 0.0,
     min_labeled: float = 0.05,
     stats: dict | None = None,
+    terrain: TerrainHeights | None = None,
 ) -> BevSamples:
     """BEV samples of (stamp, rgb image) frames. A frame is kept when the track has its pose
     (:meth:`PoseTrack.at`), the vehicle moved at least ``min_spacing`` m since the last kept
     one and ``min_labeled`` of its cells are labeled. ``stats`` (a dict) gets
-    ``frames_without_pose``: the frames dropped for a gap of the track (or outside it)."""
+    ``frames_without_pose``: the frames dropped for a gap of the track (or outside it).
+    With ``terrain`` (and a 6-DoF track) the masks follow the cells' camera rays onto it."""
+    if terrain is not None and not track.has_3d:
+        raise ValueError("masks cast onto the terrain need the track's z and orientation")
     cfg = projector.config
     out = {k: [] for k in ("images", "valid", "full", "weak", "stamps", "poses")}
     last = None
@@ -95,13 +144,16 @@ def build_bev_samples(
         if pose is None or (last is not None and np.hypot(pose[0] - last[0], pose[1] - last[1]) < min_spacing):
             continue
         bev, valid = projector.project(image)
-        full = full_mask(gt, cfg, pose, valid)
+        cells = None
+        if terrain is not None:
+            cells = cells_on_terrain(cfg, track.matrix_at(stamp), projector.camera_origin, terrain, projector.ground_z)
+        full = full_mask(gt, cfg, pose, valid, cells)
         if np.mean(full != IGNORE) < min_labeled:
             continue
         out["images"].append(bev)
         out["valid"].append(valid)
         out["full"].append(full)
-        out["weak"].append(full_mask(weak, cfg, pose, valid))
+        out["weak"].append(full_mask(weak, cfg, pose, valid, cells))
         out["stamps"].append(stamp)
         out["poses"].append(pose)
         last = pose

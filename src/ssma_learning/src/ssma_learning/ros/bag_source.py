@@ -144,23 +144,24 @@ def read_camera_geometry(
 
 
 def read_pose_track(path: str | pathlib.Path, odom_topic: str = "/ground_truth/odom"):
-    """The planar ground-truth track of a bag (a bev_dataset.PoseTrack)."""
+    """The ground-truth track of a bag (a bev_dataset.PoseTrack, with z and orientation)."""
     import rosbag
 
     from ssma_learning.bev_dataset import PoseTrack
 
-    t, x, y, yaw = [], [], [], []
+    t, xyz, quat = [], [], []
     try:
         with rosbag.Bag(str(path), "r") as bag:
             for _, msg, _ in bag.read_messages(topics=[odom_topic]):
-                q = msg.pose.pose.orientation
+                p, q = msg.pose.pose.position, msg.pose.pose.orientation
                 t.append(msg.header.stamp.to_sec())
-                x.append(msg.pose.pose.position.x)
-                y.append(msg.pose.pose.position.y)
-                yaw.append(np.arctan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z)))
+                xyz.append((p.x, p.y, p.z))
+                quat.append((q.x, q.y, q.z, q.w))
     except Exception as err:
         raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from err
-    return PoseTrack(np.asarray(t), np.asarray(x), np.asarray(y), np.unwrap(np.asarray(yaw)))
+    xyz, q = np.asarray(xyz, float).reshape(-1, 3), np.asarray(quat, float).reshape(-1, 4)
+    yaw = np.arctan2(2 * (q[:, 3] * q[:, 2] + q[:, 0] * q[:, 1]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))
+    return PoseTrack(np.asarray(t), xyz[:, 0], xyz[:, 1], np.unwrap(yaw), z=xyz[:, 2], quat=q)
 
 
 def iter_camera_frames(path: str | pathlib.Path, image_topic: str = "/camera/image_raw"):
