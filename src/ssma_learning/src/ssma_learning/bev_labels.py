@@ -140,6 +140,7 @@ def cells_on_terrain(
     s_range: tuple[float, float] = (0.3, 2.5),
     step: float = 0.05,
     refine: int = 5,
+    chunk: int = 6,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Map-frame (x, y) where each BEV cell's camera ray meets the terrain, each (rows, cols);
     NaN where the ray meets it nowhere in ``s_range``.
@@ -152,20 +153,36 @@ def cells_on_terrain(
     crossing: a crest hides what lies behind it); the crossing is then found by
     ``refine`` bisections of that step (a face of the terrain is as sharp as its grid)
     and a linear interpolation within the last interval. A ray already below the terrain
-    at ``s_range[0]`` (terrain towering over the flat plane) takes that point."""
+    at ``s_range[0]`` (terrain towering over the flat plane) takes that point. Samples are
+    taken ``chunk`` steps at a time for the rays still above the terrain."""
     bx, by = config.cell_centres()
     pose = np.asarray(pose, float).reshape(4, 4)
     o = pose[:3, :3] @ np.asarray(camera, float).reshape(3) + pose[:3, 3]
     flat = np.stack([bx.ravel(), by.ravel(), np.full(bx.size, float(ground_z))], axis=1)
     d = flat @ pose[:3, :3].T + pose[:3, 3] - o  # (n, 3) map frame
 
-    def above(s: np.ndarray) -> np.ndarray:  # the ray's height over the terrain at s, broadcast over the rays
-        return o[2] + s * d[:, 2] - terrain.at(o[0] + s * d[:, 0], o[1] + s * d[:, 1])
+    o32, d32 = o.astype(np.float32), d.astype(np.float32)
 
-    s = np.arange(s_range[0], s_range[1] + 1e-9, step)[:, None]  # (k, 1)
-    below = above(s) < 0  # (k, n)
-    hit = below.any(axis=0)
-    k = below.argmax(axis=0)
+    def above(s: np.ndarray, rays: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """The rays' height over the terrain at s ((m,) or (c, m)), float32."""
+        dd = d32[rays]
+        return o32[2] + s * dd[:, 2] - terrain.at(o32[0] + s * dd[:, 0], o32[1] + s * dd[:, 1])
+
+    s = np.arange(s_range[0], s_range[1] + 1e-9, step).astype(np.float32)[:, None]  # (k, 1)
+    # March in chunks, each only for the rays that have not met the terrain yet (most meet it
+    # near their flat point, s ~ 1, a third of the way along).
+    n = d.shape[0]
+    k = np.zeros(n, np.int64)
+    hit = np.zeros(n, bool)
+    todo = np.arange(n)
+    for first in range(0, len(s), chunk):
+        below = above(s[first : first + chunk], todo) < 0  # (c, m)
+        got = below.any(axis=0)
+        k[todo[got]] = first + below[:, got].argmax(axis=0)
+        hit[todo[got]] = True
+        todo = todo[~got]
+        if not len(todo):
+            break
     lo = s[np.maximum(k - 1, 0), 0]
     hi = s[k, 0]
     f_lo, f_hi = above(lo), above(hi)
