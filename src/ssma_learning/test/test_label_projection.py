@@ -9,10 +9,15 @@ from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
 from ssma_learning.label_projection import (
     FrameLabeler,
+    FrameRays,
     PoseHistory,
     ProjectionConfig,
+    euler_of,
     footprint_cells,
+    footprint_cells_seen,
     mask_from_votes,
+    rotations,
+    to_frame,
 )
 
 BORDER = 6.0  # m ahead of the start: low (0) before, high (2) after
@@ -248,3 +253,106 @@ def test_pose_history_interpolates_wraps_and_stays_bounded():
     path = dense.between(0.25, 1.0, 0.04)
     assert path[0, 0] == pytest.approx(0.25) and path[-1, 0] == pytest.approx(1.0)
     assert np.diff(path[:, 0]).max() <= 0.04 + 1e-9
+    # The 6-DoF part: z, roll and pitch interpolate with the rest (0 from a planar source).
+    assert path.shape[1] == 6 and np.all(path[:, 3:] == 0)
+    climb = PoseHistory()
+    climb.add(0.0, 0.0, 0.0, 0.0, 0.17, 0.0, 0.0)
+    climb.add(0.2, 0.2, 0.0, 0.0, 0.37, 0.02, -0.1)
+    assert climb.at(0.1, full=True) == pytest.approx((0.1, 0.0, 0.0, 0.27, 0.01, -0.05))
+    assert climb.at(0.1) == pytest.approx((0.1, 0.0, 0.0))
+    assert climb.between(0.0, 0.2, 0.04)[:, 3] == pytest.approx(np.linspace(0.17, 0.37, 6))
+    assert not climb.add(0.3, 0.3, 0.0, 0.0, float("nan"))
+
+
+# -- labels along the camera's rays (6-DoF poses) ------------------------------------------
+
+CAMERA = np.array([0.60, 0.0, 0.78])  # the front camera's origin in base_link (config/sensors.yaml)
+GROUND_Z = -0.17
+CAM_H = CAMERA[2] - GROUND_Z  # 0.95 m above the flat ground
+
+
+def test_euler_angles_round_trip_through_the_rotation():
+    roll, pitch, yaw = 0.1, -0.2, 2.5
+    R = rotations(np.array([roll]), np.array([pitch]), np.array([yaw]))[0]
+    w = 0.5 * math.sqrt(1 + np.trace(R))
+    q = ((R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w), w)
+    assert euler_of(*q) == pytest.approx((roll, pitch, yaw))
+    assert R[:, 0] @ [0, 0, 1] == pytest.approx(-math.sin(pitch))  # REP 103: pitch > 0 tips the nose down
+
+
+def test_level_footprints_at_the_frames_height_are_the_planar_ones():
+    cfg = BevConfig()
+    rng = np.random.default_rng(3)
+    frame = (2.0, -1.0, 0.7)
+    rays = FrameRays.of(cfg, (*frame, -GROUND_Z, 0.0, 0.0), CAMERA, GROUND_Z)
+    for _ in range(20):
+        k = 5
+        local = np.stack([rng.uniform(2, 10, k), rng.uniform(-4, 4, k), rng.uniform(-3, 3, k)], 1)
+        c, s = math.cos(frame[2]), math.sin(frame[2])
+        poses = np.zeros((k, 6))
+        poses[:, 0] = frame[0] + c * local[:, 0] - s * local[:, 1]
+        poses[:, 1] = frame[1] + s * local[:, 0] + c * local[:, 1]
+        poses[:, 2] = frame[2] + local[:, 2]
+        poses[:, 3] = -GROUND_Z
+        planar = footprint_cells(cfg, to_frame(frame, poses), 1.30, 0.77)
+        seen = footprint_cells_seen(cfg, rays, poses, 1.30, 0.77)
+        a, b = np.zeros((cfg.rows, cfg.cols), bool), np.zeros((cfg.rows, cfg.cols), bool)
+        if planar is not None:
+            a[planar[0]] = planar[1]
+        if seen is not None:
+            b[seen[0]] = seen[1]
+        assert np.array_equal(a, b)
+
+
+def test_a_footprint_on_a_plateau_shows_farther_out_and_wider():
+    """Level frame on flat ground; the footprint 5 m ahead on a 0.3 m plateau. The camera sees
+    the plateau's point x where its ray meets the flat ground at 0.6 + (x - 0.6) 0.95 / 0.65."""
+    cfg = BevConfig()
+    rays = FrameRays.of(cfg, (0.0, 0.0, 0.0, -GROUND_Z, 0.0, 0.0), CAMERA, GROUND_Z)
+    box, covered = footprint_cells_seen(cfg, rays, np.array([[5.0, 0.0, 0.0, 0.3 - GROUND_Z, 0.0, 0.0]]), 1.30, 0.77)
+    grid = np.zeros((cfg.rows, cfg.cols), bool)
+    grid[box] = covered
+    xs, ys = cfg.cell_centres()
+    scale = CAM_H / (CAM_H - 0.3)
+    x_lo, x_hi = CAMERA[0] + (5.0 - 0.65 - CAMERA[0]) * scale, CAMERA[0] + (5.0 + 0.65 - CAMERA[0]) * scale
+    inside = (xs > x_lo) & (xs < x_hi) & (np.abs(ys) < 0.385 * scale)
+    outside = (xs < x_lo - 0.05) | (xs > x_hi + 0.05) | (np.abs(ys) > 0.385 * scale + 0.05)
+    assert grid[inside].all() and not grid[outside].any()
+    assert x_lo == pytest.approx(6.08, abs=0.01)  # where the planar footprint ends (5.65 m) it has not begun
+
+
+@pytest.mark.parametrize("camera_rays", [True, False])
+def test_a_drive_up_a_slope_labels_the_border_where_the_camera_saw_it(camera_rays):
+    """A frame taken on flat ground at the origin; from x = 3 m the ground climbs at 4 deg, and
+    the border (low, then high) lies at x = 6 m on the slope, 0.21 m up. The flat BEV shows it
+    where the camera's ray through it meets the flat ground: 7.53 m ahead, not 6."""
+    cfg = BevConfig()
+    slope, x0 = math.radians(4.0), 3.0
+    poses = PoseHistory()
+    labeler = FrameLabeler(cfg, poses, ProjectionConfig(camera_rays=camera_rays))
+    out = []
+    t = np.arange(0.0, 12.0 + WINDOW, 0.02)  # 1 m/s along +x
+    next_estimate = WINDOW
+    for tk in t:
+        x = tk
+        up = max(0.0, x - x0)
+        pitch = -slope if x > x0 else 0.0  # nose up on the slope
+        poses.add(tk, x, 0.0, 0.0, -GROUND_Z + up * math.tan(slope), 0.0, pitch)
+        if tk == 0.0:
+            out += labeler.add_frame(0.0, camera=(CAMERA, GROUND_Z))
+        if tk >= next_estimate - 1e-9:
+            label = 0 if tk - 0.5 * WINDOW < 6.0 else 2
+            out += labeler.add_estimate(tk - WINDOW, tk, label, np.eye(3)[label])
+            next_estimate += 1.0 / RATE
+    out += labeler.flush()
+    assert len(out) == 1
+    mask = out[0].mask
+    xs, ys = row_x(cfg), col_y(cfg)
+    track = mask[:, np.abs(ys) < 0.2]
+    z_border = (6.0 - x0) * math.tan(slope)
+    shown = CAMERA[0] + (6.0 - CAMERA[0]) * CAM_H / (CAM_H - z_border) if camera_rays else 6.0
+    assert shown == pytest.approx(7.53 if camera_rays else 6.0, abs=0.01)
+    tol = 0.5 * (1.0 / RATE) * (shown / 6.0) + 0.1  # the estimates' spacing, stretched, and the slope's kink
+    assert np.all(track[(xs < shown - tol) & (xs > 2.7)] == 0)
+    beyond = track[(xs > shown + tol) & (xs < 8.9)]
+    assert (beyond != IGNORE).mean() > 0.9 and np.all(beyond[beyond != IGNORE] == 2)

@@ -14,6 +14,15 @@ Choices (the paper leaves them open):
 - Poses come from a ``PoseHistory`` fed by any pose source (TF map -> base_link on the
   robot: ground truth now, visual odometry later). Along a window, poses are
   interpolated at most ``pose_step`` apart, so the painted area is the swept footprint.
+- Where the labels go in the frame (``camera_rays``, default on, when the caller gives
+  the camera): the BEV warps the image as if the ground were flat in the frame's
+  base_link, so on a tilted vehicle or before a slope a cell shows the terrain where its
+  camera ray meets it, not the place under its flat point. With the 6-DoF poses (z,
+  roll, pitch too) the footprint at a later pose lies on that pose's ground plane, and a
+  cell is painted when its ray meets that plane inside the footprint: the labels land
+  where the camera saw the ground the wheels then felt. No terrain model is needed, only
+  the poses the vehicle had on it. With level poses at one height this is the planar
+  projection exactly.
 - Conflicts: every estimate casts one vote for its label on each cell its swept
   footprint covers. A cell's label is the class with the most votes when that class
   holds more than ``min_share`` of them (0.5: a plain majority); otherwise (e.g. a tie
@@ -62,6 +71,7 @@ class ProjectionConfig:
     window_fraction: float = 1.0  #: share of each window painted, ending at the window's end
     min_share: float = 0.5  #: a cell's winning class needs more than this share of its votes
     min_confidence: float = 0.0  #: estimates whose top probability is lower paint nothing
+    camera_rays: bool = True  #: paint where the camera's rays meet the footprints (6-DoF poses), else planar
     max_delay: float = 40.0  #: s after a frame's stamp at which it is retired in any case (0.35 m/s over the grid)
     max_pending: int = 256  #: frames waiting for labels at most (the oldest is retired first)
     num_classes: int = 3
@@ -77,8 +87,29 @@ class ProjectionConfig:
             raise ValueError("max_delay must be > 0, max_pending >= 1, num_classes >= 2")
 
 
+def euler_of(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) of a unit quaternion (REP 103: R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    return roll, pitch, math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def rotations(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) rotations Rz(yaw) Ry(pitch) Rx(roll) of (k,) angles."""
+    cr, sr, cp, sp, cy, sy = (f(np.asarray(a, float)) for a in (roll, pitch, yaw) for f in (np.cos, np.sin))
+    return np.stack(
+        [
+            np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
+            np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
+            np.stack([-sp, cp * sr, cp * cr], -1),
+        ],
+        -2,
+    )
+
+
 class PoseHistory:
-    """Planar poses (t, x, y, yaw) of the last ``horizon`` s (at most ``capacity`` of them), yaw unwrapped.
+    """Poses (t, x, y, yaw, and z, roll, pitch: 0 from a planar source) of the last ``horizon`` s
+    (at most ``capacity`` of them), yaw unwrapped.
 
     Poses must come in time order; one older than the newest by more than ``tolerance``
     means the source restarted (a looped bag, a reset sim), and one farther from the newest
@@ -100,7 +131,7 @@ class PoseHistory:
             raise ValueError("horizon, max_speed and max_gap must be > 0, capacity >= 2")
         self.horizon, self.capacity, self.tolerance = float(horizon), int(capacity), float(tolerance)
         self.max_speed, self.max_gap = float(max_speed), float(max_gap)
-        self._data = np.empty((2 * self.capacity, 4))  # rows [lo, hi) are live: contiguous slices, no copies
+        self._data = np.empty((2 * self.capacity, 7))  # rows [lo, hi) are live: contiguous slices, no copies
         self._lo = self._hi = 0
         self.resets = 0  #: times the history was emptied (time went back, a teleport, a gap)
         self.gaps = 0  #: of which for a gap longer than max_gap
@@ -119,9 +150,11 @@ class PoseHistory:
     def clear(self) -> None:
         self._lo = self._hi = 0
 
-    def add(self, t: float, x: float, y: float, yaw: float) -> bool:
+    def add(
+        self, t: float, x: float, y: float, yaw: float, z: float = 0.0, roll: float = 0.0, pitch: float = 0.0
+    ) -> bool:
         """Appends a pose; False (ignored) for a non-finite one or a repeated stamp."""
-        if not all(math.isfinite(v) for v in (t, x, y, yaw)):
+        if not all(math.isfinite(v) for v in (t, x, y, yaw, z, roll, pitch)):
             return False
         if len(self):
             last = self._data[self._hi - 1]
@@ -138,7 +171,7 @@ class PoseHistory:
             n = len(self)
             self._data[:n] = self._data[self._lo : self._hi]
             self._lo, self._hi = 0, n
-        self._data[self._hi] = (t, x, y, yaw)
+        self._data[self._hi] = (t, x, y, yaw, z, roll, pitch)
         self._hi += 1
         t_old = t - self.horizon
         while len(self) > 2 and (self._data[self._lo + 1, 0] <= t_old or len(self) > self.capacity):
@@ -148,27 +181,30 @@ class PoseHistory:
     def _live(self) -> np.ndarray:
         return self._data[self._lo : self._hi]
 
-    def at(self, t: float) -> tuple[float, float, float] | None:
-        """Pose at ``t`` by linear interpolation; None outside the history."""
+    def at(self, t: float, full: bool = False) -> tuple[float, ...] | None:
+        """Pose (x, y, yaw) at ``t`` by linear interpolation, with ``full`` (x, y, yaw, z, roll,
+        pitch); None outside the history."""
         d = self._live()
         if len(d) == 0 or t < d[0, 0] or t > d[-1, 0]:
             return None
+        cols = range(1, 7 if full else 4)
         if len(d) == 1:
-            return float(d[0, 1]), float(d[0, 2]), float(d[0, 3])
-        return tuple(float(np.interp(t, d[:, 0], d[:, k])) for k in (1, 2, 3))
+            return tuple(float(d[0, k]) for k in cols)
+        return tuple(float(np.interp(t, d[:, 0], d[:, k])) for k in cols)
 
     def between(self, t0: float, t1: float, step: float) -> np.ndarray:
-        """(k, 3) poses from ``t0`` to ``t1`` (clipped to the history), consecutive ones at most
-        ``step`` m (and ``step`` rad) apart; empty when the interval misses the history."""
+        """(k, 6) poses (x, y, yaw, z, roll, pitch) from ``t0`` to ``t1`` (clipped to the history),
+        consecutive ones at most ``step`` m (and ``step`` rad of yaw) apart; empty when the
+        interval misses the history."""
         d = self._live()
         if len(d) == 0:
-            return np.zeros((0, 3))
+            return np.zeros((0, 6))
         t0, t1 = max(t0, d[0, 0]), min(t1, d[-1, 0])
         if t1 < t0:
-            return np.zeros((0, 3))
+            return np.zeros((0, 6))
         inner = d[(d[:, 0] > t0) & (d[:, 0] < t1), 0]
         knots = np.concatenate([[t0], inner, [t1]]) if t1 > t0 else np.array([t0])
-        pts = np.stack([np.interp(knots, d[:, 0], d[:, k]) for k in (1, 2, 3)], axis=1)
+        pts = np.stack([np.interp(knots, d[:, 0], d[:, k]) for k in range(1, 7)], axis=1)
         if len(pts) < 2:
             return pts
         seg = np.maximum(np.hypot(*np.diff(pts[:, :2], axis=0).T), np.abs(np.diff(pts[:, 2])))
@@ -221,6 +257,89 @@ def footprint_cells(
     return (slice(r0, r1), slice(c0, c1)), covered
 
 
+@dataclasses.dataclass(frozen=True)
+class FrameRays:
+    """Where a frame's BEV cells look: the camera's origin in the map and, per cell, the ray's
+    direction through the cell's flat point (``ground_z`` in the frame's base_link)."""
+
+    origin: np.ndarray  #: (3,) map
+    directions: np.ndarray  #: (rows, cols, 3) map
+    base: np.ndarray  #: 4x4 pose of the frame's base_link in the map
+    camera: np.ndarray  #: (3,) the camera's origin in base_link
+    ground_z: float
+
+    @classmethod
+    def of(cls, bev: BevConfig, pose: tuple, camera: np.ndarray, ground_z: float) -> FrameRays:
+        """``pose``: (x, y, yaw, z, roll, pitch) of base_link in the map at the frame."""
+        x, y, yaw, z, roll, pitch = pose
+        base = np.eye(4)
+        base[:3, :3] = rotations(np.array([roll]), np.array([pitch]), np.array([yaw]))[0]
+        base[:3, 3] = (x, y, z)
+        camera = np.asarray(camera, float).reshape(3)
+        bx, by = bev.cell_centres()
+        flat = np.stack([bx, by, np.full(bx.shape, float(ground_z))], -1) @ base[:3, :3].T + base[:3, 3]
+        origin = base[:3, :3] @ camera + base[:3, 3]
+        return cls(origin, (flat - origin).astype(np.float32), base, camera, float(ground_z))
+
+
+def footprint_cells_seen(
+    bev: BevConfig, rays: FrameRays, poses: np.ndarray, length: float, width: float
+) -> tuple[tuple[slice, slice], np.ndarray] | None:
+    """Cells of the frame whose camera ray meets the footprint at any of ``poses`` ((k, 6) map
+    poses x, y, yaw, z, roll, pitch): the footprint lies on its pose's ground plane (z =
+    ``rays.ground_z`` in that base_link). Returns (rows, cols) slices of the bounding box and
+    a bool mask over it, or None when no cell sees it."""
+    a, b, g = 0.5 * length, 0.5 * width, rays.ground_z
+    # Cheap first: drop the poses far from the grid in the plane (the camera shifts a footprint
+    # by a fraction of its distance: a footprint 0.3 m below the flat ground shows at 0.76 of it).
+    reach = math.hypot(a, b)
+    base = rays.base
+    dx, dy = poses[:, 0] - base[0, 3], poses[:, 1] - base[1, 3]
+    lx, ly = base[0, 0] * dx + base[1, 0] * dy, base[0, 1] * dx + base[1, 1] * dy
+    poses = poses[(lx > bev.x_min - reach - 2.0) & (lx < 2 * bev.x_max + reach) & (np.abs(ly) < 2 * bev.y_max + reach)]
+    if len(poses) == 0:
+        return None
+    R = rotations(poses[:, 4], poses[:, 5], poses[:, 2])  # (k, 3, 3)
+    p = poses[:, [0, 1, 3]]
+    # The box: the footprints' corners carried along their rays onto the frame's flat ground.
+    corners = np.array([[a, b, g], [a, -b, g], [-a, b, g], [-a, -b, g]])
+    q = p[:, None, :] + corners @ R.transpose(0, 2, 1)  # (k, 4, 3) map
+    qb = (q - rays.base[:3, 3]) @ rays.base[:3, :3]  # in the frame's base_link
+    ob = rays.camera
+    drop = qb[..., 2] - ob[2]
+    seen = np.all(drop < -1e-6, axis=1)  # a footprint level with the camera or above it: no flat cell
+    if not seen.any():
+        return None
+    s = (g - ob[2]) / drop[seen]
+    fx, fy = ob[0] + s * (qb[seen][..., 0] - ob[0]), ob[1] + s * (qb[seen][..., 1] - ob[1])
+    r_lo, c_lo = bev.cell_of(fx.max(axis=1), fy.max(axis=1))
+    r_hi, c_hi = bev.cell_of(fx.min(axis=1), fy.min(axis=1))
+    near = (r_hi >= -1) & (r_lo <= bev.rows) & (c_hi >= -1) & (c_lo <= bev.cols)
+    if not near.any():
+        return None
+    r0, c0 = max(0, int(math.floor(r_lo[near].min()))), max(0, int(math.floor(c_lo[near].min())))
+    r1 = min(bev.rows, int(math.ceil(r_hi[near].max())) + 1)
+    c1 = min(bev.cols, int(math.ceil(c_hi[near].max())) + 1)
+    if r0 >= r1 or c0 >= c1:
+        return None
+    R, p = R[seen][near], p[seen][near]
+    d = rays.directions[r0:r1, c0:c1].reshape(-1, 3)  # (m, 3) float32
+    u, v, n = R[:, :, 0], R[:, :, 1], R[:, :, 2]  # the footprints' axes and normals, (k, 3)
+    oc = rays.origin - (p + g * n)  # camera minus the footprints' centres
+    k = len(R)
+    axes = np.concatenate([u, v, n])  # (3k, 3)
+    proj = axes.astype(np.float32) @ d.T  # (3k, m): the rays' directions along each footprint's axes
+    offset = np.einsum("kc,kc->k", axes, np.concatenate([oc, oc, oc])).astype(np.float32)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = -offset[2 * k :] / proj[2 * k :]  # the ray meets the footprint's plane at o + s d
+    along = offset[:k] + s * proj[:k]
+    across = offset[k : 2 * k] + s * proj[k : 2 * k]
+    covered = ((s > 0) & (np.abs(along) <= a) & (np.abs(across) <= b)).any(axis=0).reshape(r1 - r0, c1 - c0)
+    if not covered.any():
+        return None
+    return (slice(r0, r1), slice(c0, c1)), covered
+
+
 def footprint_points(
     pose: tuple[float, float, float], length: float = 1.30, width: float = 0.77, step: float = 0.1
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -256,6 +375,7 @@ class PendingFrame:
     valid: np.ndarray | None  #: (rows, cols) inside the camera's view, or None (all)
     payload: Any  #: what the caller wants back (the BEV image)
     painted: bool = False
+    rays: FrameRays | None = None  #: where its cells look (6-DoF labels), or None: planar
 
 
 @dataclasses.dataclass
@@ -266,6 +386,7 @@ class LabeledFrame:
     payload: Any
     votes: int  #: votes cast into the frame (all cells)
     reason: str  #: why it was retired: "left", "delay", "pending" or "flush"
+    rays: FrameRays | None = None  #: where its cells looked, when labeled along the camera's rays
 
 
 class FrameLabeler:
@@ -286,17 +407,31 @@ class FrameLabeler:
         self._area = (bev.x_min - reach, bev.x_max + reach, bev.y_max + reach)  # grid grown by the footprint
 
     def add_frame(
-        self, stamp: float, payload: Any = None, valid: np.ndarray | None = None, pose=None
+        self,
+        stamp: float,
+        payload: Any = None,
+        valid: np.ndarray | None = None,
+        pose=None,
+        camera: tuple[np.ndarray, float] | None = None,
     ) -> list[LabeledFrame]:
-        """Queues a frame taken at ``stamp`` (pose from the history unless given). A frame whose
-        pose is unknown is dropped (counted in stats["no_pose"])."""
+        """Queues a frame taken at ``stamp`` (planar pose (x, y, yaw) from the history unless given).
+        A frame whose pose is unknown is dropped (counted in stats["no_pose"]). ``camera``: the
+        camera's origin in base_link and the flat ground's z there, for labels that follow its
+        rays (``camera_rays``); without it the frame is labeled planar."""
         pose = pose if pose is not None else self.poses.at(stamp)
         if pose is None:
             self.stats["no_pose"] += 1
             return []
+        rays = None
+        if camera is not None and self.config.camera_rays:
+            full = self.poses.at(stamp, full=True)
+            if full is not None:
+                rays = FrameRays.of(self.bev, (*map(float, pose[:3]), *full[3:]), camera[0], camera[1])
         shape = (self.bev.rows, self.bev.cols, self.config.num_classes)
         self.pending.append(
-            PendingFrame(float(stamp), tuple(map(float, pose)), np.zeros(shape, np.uint16), valid, payload)
+            PendingFrame(
+                float(stamp), tuple(map(float, pose[:3])), np.zeros(shape, np.uint16), valid, payload, rays=rays
+            )
         )
         self.stats["frames"] += 1
         return self._retire(stamp)
@@ -319,7 +454,12 @@ class FrameLabeler:
             for frame in self.pending:
                 if frame.stamp > window_end:
                     break  # the vehicle was behind those frames' views
-                cells = footprint_cells(self.bev, to_frame(frame.pose, path), cfg.footprint_length, cfg.footprint_width)
+                if frame.rays is not None:
+                    cells = footprint_cells_seen(self.bev, frame.rays, path, cfg.footprint_length, cfg.footprint_width)
+                else:
+                    cells = footprint_cells(
+                        self.bev, to_frame(frame.pose, path), cfg.footprint_length, cfg.footprint_width
+                    )
                 if cells is not None:
                     box, covered = cells
                     frame.votes[box][..., int(label)] += covered.astype(np.uint16)
@@ -370,4 +510,4 @@ class FrameLabeler:
             self.stats["unlabeled"] += 1
             return []
         self.stats["labeled"] += 1
-        return [LabeledFrame(frame.stamp, frame.pose, mask, frame.payload, int(frame.votes.sum()), reason)]
+        return [LabeledFrame(frame.stamp, frame.pose, mask, frame.payload, int(frame.votes.sum()), reason, frame.rays)]

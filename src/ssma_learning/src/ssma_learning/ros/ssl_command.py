@@ -113,6 +113,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--ground-z", type=float, default=-0.17, help="flat ground's z in base_link (m)")
     parser.add_argument(
+        "--planar-labels",
+        action="store_true",
+        help="paint the footprints at their planar place in each frame, not where the camera's rays meet "
+        "them under the 6-DoF poses (ProjectionConfig.camera_rays)",
+    )
+    parser.add_argument(
         "--odom-topic", default="/ground_truth/odom", help="nav_msgs/Odometry of the poses (e.g. /vo/odom)"
     )
     parser.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
@@ -130,6 +136,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def yaw_of(q) -> float:
     return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+
+
+def pose_of(position, q) -> tuple[float, float, float, float, float, float]:
+    """(x, y, yaw, z, roll, pitch) of a geometry_msgs position (or translation) and quaternion:
+    PoseHistory.add's order."""
+    from ssma_learning.label_projection import euler_of
+
+    roll, pitch, yaw = euler_of(q.x, q.y, q.z, q.w)
+    return position.x, position.y, yaw, position.z, roll, pitch
 
 
 def make_estimator(lstm_path: pathlib.Path):
@@ -157,7 +172,7 @@ def replay_drive(
 ):
     """Replays a bag in recorded order; yields (kind, stamp, value):
 
-    - ("pose", t, (x, y, yaw)) for every odometry message,
+    - ("pose", t, (x, y, yaw, z, roll, pitch)) for every odometry message,
     - ("image", t, decode) for every camera image, ``decode()`` giving the RGB array (images
       are deserialised only when asked for: most are skipped),
     - ("estimate", t, Estimate) at ``rate`` Hz of IMU time, as proprio_node's timer asks.
@@ -186,7 +201,7 @@ def replay_drive(
             t = msg.header.stamp.to_sec()
             if topic == odom_topic:
                 p = msg.pose.pose
-                yield "pose", t, (p.position.x, p.position.y, yaw_of(p.orientation))
+                yield "pose", t, pose_of(p.position, p.orientation)
             elif topic == state_topic:
                 fields = {f: getattr(msg, f) for f in STATE_FIELDS}
                 fields["wheel_rpm"] = tuple(msg.wheel_rpm)
@@ -260,23 +275,28 @@ def minutes_to_share(curve: list[dict], key: str, share: float = SHARE_OF_FINAL)
 
 
 class LabelStats:
-    """Projected labels per class and their agreement with the run's ground truth (a sanity figure)."""
+    """Projected labels per class and their agreement with the run's ground truth (a sanity figure):
+    the class where each cell's camera ray meets the terrain when the world has its heights
+    (``terrain``) and the frame was labeled along the rays, else the class under its flat point."""
 
-    def __init__(self, gt, bev):
-        self.gt, self.bev = gt, bev
+    def __init__(self, gt, bev, terrain=None):
+        self.gt, self.bev, self.terrain = gt, bev, terrain
         self.pixels = np.zeros(3, np.int64)
         self.cm = np.zeros((3, 3), np.int64)  # rows: ground truth, columns: projected label
         self.frames = 0
 
     def add(self, frame) -> None:
-        from ssma_learning.bev_labels import full_mask
+        from ssma_learning.bev_labels import cells_on_terrain, full_mask
         from ssma_learning.seg_train import confusion
 
         self.frames += 1
         labeled = frame.mask != IGNORE
         self.pixels += np.bincount(frame.mask[labeled], minlength=3)[:3]
         if self.gt is not None:
-            truth = full_mask(self.gt, self.bev, frame.pose)
+            cells, rays = None, frame.rays
+            if self.terrain is not None and rays is not None:
+                cells = cells_on_terrain(self.bev, rays.base, rays.camera, self.terrain, rays.ground_z)
+            truth = full_mask(self.gt, self.bev, frame.pose, cells=cells)
             both = labeled & (truth != IGNORE)
             self.cm += confusion(frame.mask[both], truth[both])
 
@@ -329,15 +349,17 @@ def plot_curve(path: pathlib.Path, curve: list[dict], drive_ends: list[float] = 
 
 
 def _load_ground_truth(run_dir: pathlib.Path, required: bool):
-    """RUN's ground-truth class map, or None for a real robot's bag (no agreement figure)."""
-    from ssma_learning.bev_labels import GroundTruthMap
+    """RUN's ground-truth class map and terrain heights (None for an older world), or (None, None)
+    for a real robot's bag (no agreement figure)."""
+    from ssma_learning.bev_labels import GroundTruthMap, TerrainHeights
 
     try:
-        return GroundTruthMap.load(run_dir / "ground_truth")
+        gt = GroundTruthMap.load(run_dir / "ground_truth")
     except ValueError as err:
         if required:
             raise ValueError(f"--labels ground-truth: {err}") from err
-        return None
+        return None, None
+    return gt, TerrainHeights.load(run_dir / "ground_truth")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -371,7 +393,9 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             retrain=args.retrain,
         )
-        proj_cfg = ProjectionConfig(min_confidence=args.min_confidence, min_share=args.min_share)
+        proj_cfg = ProjectionConfig(
+            min_confidence=args.min_confidence, min_share=args.min_share, camera_rays=not args.planar_labels
+        )
         if args.curve_frames < 0:
             raise ValueError(f"--curve-frames must be >= 0, not {args.curve_frames}")
     except (SegCheckpointError, CheckpointError, BagReadError, OSError, ValueError, KeyError) as err:
@@ -452,7 +476,7 @@ def run(args: argparse.Namespace) -> int:
         mininterval=1.0 if sys.stderr.isatty() else 15.0,
     )
     rec = pred = None
-    for run_dir, bag, (K, size, T), gt in zip(args.run_dirs, bags, geometry, truths, strict=True):
+    for run_dir, bag, (K, size, T), (gt, terrain) in zip(args.run_dirs, bags, geometry, truths, strict=True):
         # Each drive starts afresh (its own clock, poses, pending frames and LSTM windows);
         # the head and its replay buffer carry over from the drives before it.
         estimator = make_estimator(args.lstm)
@@ -460,7 +484,7 @@ def run(args: argparse.Namespace) -> int:
         poses = PoseHistory()
         labeler = FrameLabeler(bev, poses, proj_cfg)
         selector = FrameSelector(args.spacing, args.turn)
-        stats.gt = gt
+        stats.gt, stats.terrain = gt, terrain
         waiting, t_start, t_last, next_eval = [], None, None, None
         distance, last_xy = 0.0, None
 
@@ -486,7 +510,8 @@ def run(args: argparse.Namespace) -> int:
                             image = decode()
                             if image is not None and image.shape[1::-1] == (projector.width, projector.height):
                                 bev_img, valid = projector.project(image)
-                                train_on(labeler.add_frame(stamp, (bev_img, valid), valid, pose))
+                                camera = (projector.camera_origin, projector.ground_z)
+                                train_on(labeler.add_frame(stamp, (bev_img, valid), valid, pose, camera))
                 elif kind == "image":
                     waiting.append((t, value))
                     if len(waiting) > MAX_WAITING:  # no pose for that long: the oldest frames are lost

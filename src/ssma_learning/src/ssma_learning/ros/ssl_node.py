@@ -60,7 +60,7 @@ from std_srvs.srv import Trigger, TriggerResponse
 
 from ssma_learning.config import ConfigError, from_mapping
 from ssma_learning.label_projection import FrameLabeler, PoseHistory, ProjectionConfig
-from ssma_learning.ros.ssl_command import FrameSelector, yaw_of
+from ssma_learning.ros.ssl_command import FrameSelector, pose_of
 from ssma_learning.ros.visual_node import SKIP_REASONS, ParamError, VisualNode, bev_config_from_params
 from ssma_learning.seg_train import SegCheckpointError, load_segmenter
 from ssma_learning.segmentation import CLASS_NAMES, MIRROR_AVERAGE
@@ -244,7 +244,7 @@ class SslNode(VisualNode):
         t, tr = tf.header.stamp.to_sec(), tf.transform
         if self.poses.t_last is not None and t < self.poses.t_last - 1.0:
             self._restart()  # time went back: a looped bag or a restarted simulator
-        self.poses.add(t, tr.translation.x, tr.translation.y, yaw_of(tr.rotation))
+        self.poses.add(t, *pose_of(tr.translation, tr.rotation))
         self._queue_for_training(self._drain())
 
     def _restart(self) -> None:
@@ -274,7 +274,8 @@ class SslNode(VisualNode):
                 self.stats["frames_without_pose"] += 1
             elif self.selector.keep(pose) and self.projector is not None:
                 bev, valid = self.projector.project(rgb_of(payload))
-                retired += self.labeler.add_frame(stamp, (bev, valid), valid, pose)
+                camera = (self.projector.camera_origin, self.projector.ground_z)
+                retired += self.labeler.add_frame(stamp, (bev, valid), valid, pose, camera)
         return retired
 
     # ---- training ----------------------------------------------------------------------------
