@@ -9,10 +9,11 @@ view are IGNORE in both masks.
 Where the world's heights are known (``TerrainHeights``) and the track has the full
 6-DoF pose, each cell takes the class where its camera ray meets the terrain
 (``cells_on_terrain``); otherwise the class under its flat point with the planar pose.
-Measured on a default scenario's evaluation worlds (run 17, its supervised CNN), the
-planar masks disagreed with what tilted frames show: the CNN's pixel error grew from
-3.1 % below 1 deg of roll and pitch to 9.3 % at 3-5 deg against the planar masks, and
-stayed at 1.8-3.5 % at every tilt against the ray-cast ones (5.33 % -> 2.84 % overall).
+On a default scenario's evaluation worlds (run 17, its supervised CNN) the planar masks
+disagreed with what tilted frames show: the CNN's pixel error grew from 3.1 % below 1 deg
+of roll and pitch to 9.3 % at 3-5 deg against the planar masks and stayed at 1.8-3.5 % at
+every tilt against the ray-cast ones (every third frame: 5.33 % -> 2.84 % overall); its
+mean recall on all the frames, full masks 94.15 -> 96.83 %, weak 94.33 -> 95.49 %.
 """
 
 from __future__ import annotations

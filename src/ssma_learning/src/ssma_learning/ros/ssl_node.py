@@ -7,7 +7,9 @@ a ``FrameLabeler`` paints back into earlier BEV frames.
 
 - Poses: TF ``~map_frame`` -> ``~base_frame`` (the simulator's ground truth now, visual odometry
   once it owns odom -> base_link, with no change here), sampled at ``~pose_rate`` Hz of ROS time
-  into a ``PoseHistory``.
+  into a ``PoseHistory``, all six degrees of freedom: the labels go where the camera's rays
+  meet the footprints (``~projection/camera_rays``, default true; the camera's origin from the
+  image's TF, as the BEV projection).
 - Inputs: ``camera/image_raw`` + ``camera/camera_info`` (BEV as visual_node) and
   ``mobility/proprio`` (ssma_msgs/MobilityEstimate: header stamp = the window's end, its length
   from window_end - window_start, label, probabilities). Frames and estimates wait, in stamp
