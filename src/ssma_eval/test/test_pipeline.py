@@ -159,3 +159,8 @@ def test_report_says_what_the_bev_datasets_lost_to_gaps_of_the_odometry(tmp_path
         (bev / f"{name}.json").write_text(json.dumps({**meta, "masks": "terrain ray cast"}))
     text = pipeline.write_report(tmp_path, summary).read_text()
     assert "takes the class where the cell's camera ray meets the terrain" in text
+    assert "at the footprint's planar place in each frame" in text  # train-ssl did not say: planar
+    (tmp_path / "ssl").mkdir()
+    (tmp_path / "ssl" / "metrics.json").write_text(json.dumps({"projection_config": {"camera_rays": True}}))
+    text = pipeline.write_report(tmp_path, summary).read_text()
+    assert "on the cells whose camera rays meet the footprint under the 6-DoF poses" in text

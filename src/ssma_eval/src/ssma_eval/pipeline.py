@@ -447,6 +447,14 @@ def _retrained(run_dir: pathlib.Path) -> str:
     return RETRAINED.get(retrain, f"the head's {retrain!r} part")
 
 
+def _label_cells(run_dir: pathlib.Path) -> str:
+    """Where the self-supervised labels went in each frame (train-ssl's projection_config)."""
+    ssl = _read_json(run_dir / "ssl" / "metrics.json") or {}
+    if (ssl.get("projection_config") or {}).get("camera_rays", False):  # runs before the option: planar
+        return "on the cells whose camera rays meet the footprint under the 6-DoF poses"
+    return "at the footprint's planar place in each frame"
+
+
 def _pose_gaps(run_dir: pathlib.Path, kind: str) -> str:
     """What the BEV datasets of ``kind`` ("train", "eval") lost to gaps of the recorded odometry."""
     gaps = seconds = frames = 0
@@ -543,9 +551,9 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
             "against the ground-truth class (full) or the weak annotation (weak) under the vehicle's "
             "footprint at the estimate's time (see `ssma score-lstm --help`).\n"
             f"- *Combined self-supervised*: {_retrained(run_dir)} trained online during the "
-            "self-supervised drive from LSTM labels projected with their delay (the moving average of "
-            "its weights at the end of the drive), on the same evaluation BEVs and masks as the "
-            "supervised CNN.\n"
+            "self-supervised drive from LSTM labels projected with their delay, "
+            f"{_label_cells(run_dir)} (the moving average of its weights at the end of the drive), "
+            "on the same evaluation BEVs and masks as the supervised CNN.\n"
             "- Both CNNs predict each BEV as the mean of its softmax and its mirror image's, mirrored "
             "back (as visual_node does).\n"
             f"- The evaluation BEVs are one frame per {cfg.get('eval_spacing', 0.25)} m driven; the "
