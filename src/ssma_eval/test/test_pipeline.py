@@ -151,7 +151,7 @@ def test_report_says_what_the_bev_datasets_lost_to_gaps_of_the_odometry(tmp_path
     }
     text = pipeline.write_report(tmp_path, summary).read_text()
     assert "evaluation drives had 3 gaps of the recorded odometry longer than 0.5 s (5.4 s in all)" in text
-    assert "their 53 camera frames have no pose and are not used" in text
+    assert "53 camera frames had no pose (in them, or outside the odometry's span) and are not used" in text
     assert "the train drives: no gap of the recorded odometry" in text
     assert "takes the class under the cell's flat point" in text  # datasets that do not say: planar
     for name in ("eval-31", "eval-32"):

@@ -470,7 +470,8 @@ def _pose_gaps(run_dir: pathlib.Path, kind: str) -> str:
         return f"no gap of the recorded odometry longer than {max_gap:g} s"
     return (
         f"{gaps} gap{'s' if gaps > 1 else ''} of the recorded odometry longer than {max_gap:g} s "
-        f"({seconds:.1f} s in all); their {frames} camera frames have no pose and are not used"
+        f"({seconds:.1f} s in all); {frames} camera frames had no pose (in them, or outside the odometry's span) "
+        "and are not used"
     )
 
 
