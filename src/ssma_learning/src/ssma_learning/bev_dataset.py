@@ -29,6 +29,7 @@ import numpy as np
 
 from ssma_learning.bev import BevProjector
 from ssma_learning.bev_labels import IGNORE, GroundTruthMap, TerrainHeights, cells_on_terrain, full_mask
+from ssma_learning.label_projection import quaternion_matrix
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,30 +56,27 @@ class PoseTrack:
     def has_3d(self) -> bool:
         return self.z is not None and self.quat is not None
 
-    def _bracket(self, stamp: float) -> tuple[int, float] | None:
-        """(i, f): the pose at ``stamp`` is f of the way from sample i - 1 to sample i."""
+    def _bracket(self, stamp: float) -> tuple[int, int, float] | None:
+        """(i0, i1, f): the pose at ``stamp`` is f of the way from sample i0 to sample i1."""
         if len(self.t) < 2 or stamp < self.t[0] or stamp > self.t[-1]:
             return None
         i = int(np.searchsorted(self.t, stamp))
         if self.t[i] == stamp:
-            return max(i, 1), 1.0 if i > 0 else 0.0
+            return i, i, 0.0
         dt = self.t[i] - self.t[i - 1]
         if dt > self.max_gap or math.hypot(self.x[i] - self.x[i - 1], self.y[i] - self.y[i - 1]) > (
             self.max_speed * dt + 1e-3
         ):
             return None
-        return i, (stamp - self.t[i - 1]) / dt  # > 0: t[i - 1] < stamp < t[i]
+        return i - 1, i, (stamp - self.t[i - 1]) / dt  # > 0: t[i - 1] < stamp < t[i]
 
     def at(self, stamp: float) -> tuple[float, float, float] | None:
         """Pose at ``stamp`` by linear interpolation; None outside the track or across a gap."""
         b = self._bracket(stamp)
         if b is None:
             return None
-        i, f = b
-        if f == 1.0 or f == 0.0:
-            j = i if f == 1.0 else i - 1
-            return float(self.x[j]), float(self.y[j]), float(self.yaw[j])
-        return tuple(float(v[i - 1] + f * (v[i] - v[i - 1])) for v in (self.x, self.y, self.yaw))
+        i0, i1, f = b
+        return tuple(float(v[i0] + f * (v[i1] - v[i0])) for v in (self.x, self.y, self.yaw))
 
     def matrix_at(self, stamp: float) -> np.ndarray | None:
         """4x4 pose of base_link in the map at ``stamp`` (position interpolated linearly, the
@@ -87,17 +85,12 @@ class PoseTrack:
         b = self._bracket(stamp) if self.has_3d else None
         if b is None:
             return None
-        i, f = b
-        q0, q1 = self.quat[i - 1], self.quat[i]
+        i0, i1, f = b
+        q0, q1 = self.quat[i0], self.quat[i1]
         q = (1 - f) * q0 + f * (q1 if np.dot(q0, q1) >= 0 else -q1)
-        x, y, z, w = q / np.linalg.norm(q)
         m = np.eye(4)
-        m[:3, :3] = [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-        m[:3, 3] = [v[i - 1] + f * (v[i] - v[i - 1]) for v in (self.x, self.y, self.z)]
+        m[:3, :3] = quaternion_matrix(*(q / np.linalg.norm(q)))
+        m[:3, 3] = [v[i0] + f * (v[i1] - v[i0]) for v in (self.x, self.y, self.z)]
         return m
 
     def gaps(self) -> tuple[int, float]:

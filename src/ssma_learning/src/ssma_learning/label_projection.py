@@ -94,6 +94,17 @@ def euler_of(x: float, y: float, z: float, w: float) -> tuple[float, float, floa
     return roll, pitch, math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+def quaternion_matrix(x: float, y: float, z: float, w: float) -> np.ndarray:
+    """3x3 rotation of a unit quaternion."""
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
 def rotations(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """(k, 3, 3) rotations Rz(yaw) Ry(pitch) Rx(roll) of (k,) angles."""
     cr, sr, cp, sp, cy, sy = (f(np.asarray(a, float)) for a in (roll, pitch, yaw) for f in (np.cos, np.sin))

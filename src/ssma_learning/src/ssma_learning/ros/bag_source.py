@@ -99,14 +99,11 @@ def bag_source(path: str | pathlib.Path) -> SimSource:
 
 def transform_matrix(transform) -> np.ndarray:
     """4x4 of a geometry_msgs/Transform."""
+    from ssma_learning.label_projection import quaternion_matrix
+
     q, t = transform.rotation, transform.translation
-    x, y, z, w = q.x, q.y, q.z, q.w
     m = np.eye(4)
-    m[:3, :3] = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ]
+    m[:3, :3] = quaternion_matrix(q.x, q.y, q.z, q.w)
     m[:3, 3] = (t.x, t.y, t.z)
     return m
 

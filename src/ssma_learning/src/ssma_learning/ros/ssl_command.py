@@ -135,7 +135,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def yaw_of(q) -> float:
-    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+    from ssma_learning.label_projection import euler_of
+
+    return euler_of(q.x, q.y, q.z, q.w)[2]
 
 
 def pose_of(position, q) -> tuple[float, float, float, float, float, float]:
