@@ -1,4 +1,5 @@
-<!-- Data collection: simulator + driver between random goals + a rosbag of every topic. -->
+<!-- Data collection: simulator + driver between random goals, recorded to a rosbag by the
+     simulator itself. -->
 <launch>
   <arg name="seed" default="1"/>
   <arg name="real_time_factor" default="0.0"/>
@@ -6,22 +7,22 @@
   <arg name="out_dir" default="/tmp/ssma_collect"/>
   <arg name="camera" default="true"/>
   <arg name="record" default="true"/>
-  <!-- The sim waits for the driver's next command rather than run more than this many
-       s of sim time past it: the drive does not depend on how loaded the machine is. -->
-  <arg name="lockstep" default="0.1"/>
-  <!-- rosbag has no flow control: when the machine is loaded the simulator yields to it
-       (and waits for the driver in lockstep), so that the bag loses no messages. -->
-  <arg name="sim_nice" default="5"/>
+  <!-- Strict lockstep, s of sim time of the driver's control period (its 20 Hz): at each
+       tick the sim waits for the driver's command of that instant, so the same seed gives
+       the same drive, and the same bag, on any load. -->
+  <arg name="lockstep" default="0.05"/>
 
   <include file="$(dirname)/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     <arg name="lockstep" value="$(arg lockstep)"/>
-    <arg name="launch_prefix" value="nice -n $(arg sim_nice)"/>
     <arg name="camera" value="$(arg camera)"/>
     <arg name="stop_after" value="$(arg duration)"/>
     <arg name="ground_truth_dir" value="$(arg out_dir)/ground_truth"/>
     <arg name="stats_file" value="$(arg out_dir)/sim_stats.json"/>
+    <!-- Every message the sim publishes, and every command it receives, written as it is
+         published: nothing is lost to a recorder that cannot keep up. -->
+    <arg name="bag" value="$(eval arg('out_dir') + '/collect.bag' if arg('record') else '')"/>
     <arg name="spawn" value="random"/>
   </include>
 
@@ -29,7 +30,4 @@
     <rosparam command="load" file="$(dirname)/../config/driver.yaml"/>
     <param name="seed" value="$(arg seed)"/>
   </node>
-
-  <node if="$(arg record)" pkg="rosbag" type="record" name="record"
-        args="-a --lz4 -O $(arg out_dir)/collect.bag"/>
 </launch>

@@ -8,6 +8,8 @@
   <arg name="launch_prefix" default=""/>
   <arg name="ground_truth_dir" default=""/>
   <arg name="stats_file" default=""/>
+  <!-- a rosbag the sim writes every message it publishes to (empty: none) -->
+  <arg name="bag" default=""/>
   <arg name="spawn" default="origin"/>
   <arg name="publish_ground_truth_tf" default="true"/>
   <arg name="world_config" default="$(dirname)/../config/world.yaml"/>
@@ -29,6 +31,7 @@
     <param name="lockstep" value="$(arg lockstep)"/>
     <param name="ground_truth_dir" value="$(arg ground_truth_dir)"/>
     <param name="stats_file" value="$(arg stats_file)"/>
+    <param name="bag" value="$(arg bag)"/>
     <param name="spawn" value="$(arg spawn)"/>
     <param name="publish_ground_truth_tf" value="$(arg publish_ground_truth_tf)"/>
   </node>

@@ -52,7 +52,7 @@ ln -sf ../../scripts/ssma .venv/bin/ssma
 # 3. catkin build in Release
 if ((build)); then
   log "catkin_make (Release)"
-  catkin_make -DCMAKE_BUILD_TYPE=Release -DPYTHON_EXECUTABLE="$root/.venv/bin/python" \
+  catkin_make -DCMAKE_BUILD_TYPE=Release -DPYTHON_EXECUTABLE="$root/.venv/bin/python" -DPython3_EXECUTABLE="$root/.venv/bin/python" \
     -DCATKIN_ENABLE_TESTING=ON -j"$(nproc)" all tests > build.log 2>&1 || { tail -50 build.log; log "build failed (full log: build.log)"; exit 1; }
   log "build ok"
 fi

@@ -7,7 +7,7 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 find_package(catkin REQUIRED COMPONENTS roscpp rosgraph_msgs std_msgs sensor_msgs nav_msgs geometry_msgs
-  visualization_msgs diagnostic_msgs tf2_ros ssma_msgs)
+  visualization_msgs diagnostic_msgs tf2_ros tf2_msgs rosbag_storage ssma_msgs)
 find_package(Bullet REQUIRED)
 find_package(Eigen3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
@@ -32,7 +32,7 @@ add_library(ssma_sim_core
 target_include_directories(ssma_sim_core PUBLIC include ${BULLET_INCLUDE_DIRS} ${EIGEN3_INCLUDE_DIRS})
 target_link_libraries(ssma_sim_core PUBLIC ${BULLET_LIBRARIES} yaml-cpp ${OpenCV_LIBS} OpenGL::OpenGL OpenGL::EGL)
 
-add_executable(sim_node src/ros/sim_node.cpp src/ros/sim_ros.cpp src/ros/xmlrpc_yaml.cpp)
+add_executable(sim_node src/ros/sim_node.cpp src/ros/sim_ros.cpp src/ros/bag_recorder.cpp src/ros/xmlrpc_yaml.cpp)
 target_include_directories(sim_node PRIVATE src/ros ${catkin_INCLUDE_DIRS})
 target_link_libraries(sim_node ssma_sim_core ${catkin_LIBRARIES})
 add_dependencies(sim_node ${catkin_EXPORTED_TARGETS})

@@ -15,6 +15,8 @@
   <depend>visualization_msgs</depend>
   <depend>diagnostic_msgs</depend>
   <depend>tf2_ros</depend>
+  <depend>tf2_msgs</depend>
+  <depend>rosbag_storage</depend>
   <depend>ssma_msgs</depend>
   <build_depend>bullet</build_depend>
   <build_depend>eigen</build_depend>

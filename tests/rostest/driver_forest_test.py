@@ -56,8 +56,8 @@ class DriverForestTest(unittest.TestCase):
         # less tightly (0.67-0.95 m measured; 0.54 m once in a fresh-clone CI run, against a
         # 0.56 m limit that held a 0.05 m margin). Half the vehicle's width (0.385 m) plus half
         # a cell is contact: it must stay above that. It may stop and recover twice (a driver
-        # starved for longer than lockstep_timeout on a loaded machine is braked by the
-        # watchdog; a fresh-clone CI run counted 2 recoveries, 3 goals reached), but it never
+        # starved on a loaded machine was braked by the
+        # watchdog before lockstep was strict; a CI run counted 2 recoveries), but it never
         # has to give a goal up: nothing holds it.
         self.assertGreater(closest, 0.385 + res / 2)
         stats = diags.get("driver", {})

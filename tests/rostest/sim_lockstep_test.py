@@ -1,73 +1,100 @@
 #!/usr/bin/env python3
-"""rostest: sim_node's lockstep with a slow driver, and its timeout when the driver stops."""
+"""rostest: sim_node's strict lockstep. The clock waits at 0 for the driver's ready message;
+at every control tick the sim holds until it has the command stamped with that tick, however
+slow the driver; when the driver's publisher goes away it runs on and the watchdog brakes."""
 
 import sys
+import threading
 import time
 import unittest
 
 import rospy
 import rostest
 from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
 
 from ssma_msgs.msg import DriveCommand
 
-LOCKSTEP = 0.1  # s, the launch file's
-TIMEOUT = 1.0  # s of wall time, config/sim.yaml's lockstep_timeout
-
-
-def sim_now():
-    return rospy.Time.now().to_sec()
+PERIOD = 0.05  # s, the launch file's lockstep
+ODOM_PERIOD = 0.02  # s, config/sensors.yaml's odom_rate
 
 
 class SimLockstepTest(unittest.TestCase):
-    def test_waits_for_the_driver_then_runs_on_without_it(self):
+    def test_waits_for_each_tick_then_runs_on_when_the_driver_is_gone(self):
         rospy.init_node("sim_lockstep_test")
-        diags = {}
+        lock = threading.Lock()
+        diags, clock, odoms = {}, [0.0], []
 
         def on_diag(m):
             for s in m.status:
                 if s.name == "ssma_sim: simulator":
-                    diags.update({kv.key: kv.value for kv in s.values})
+                    with lock:
+                        diags.update({kv.key: kv.value for kv in s.values})
+
+        def on_clock(m):
+            with lock:
+                clock[0] = max(clock[0], m.clock.to_sec())
+
+        def on_odom(m):
+            with lock:
+                odoms.append(m.header.stamp.to_sec())
+
+        def sim_time():
+            with lock:
+                return clock[0]
 
         rospy.Subscriber("/diagnostics", DiagnosticArray, on_diag, queue_size=50)
-        pub = rospy.Publisher("/cmd_drive", DriveCommand, queue_size=10)
+        rospy.Subscriber("/clock", Clock, on_clock, queue_size=100, tcp_nodelay=True)
+        rospy.Subscriber("/ground_truth/odom", Odometry, on_odom, queue_size=1000, tcp_nodelay=True)
+        pub = rospy.Publisher("/cmd_drive", DriveCommand, queue_size=100)
         deadline = time.monotonic() + 60.0
-        while sim_now() < 1.0:
+        while pub.get_num_connections() == 0:
             time.sleep(0.05)
-            self.assertLess(time.monotonic(), deadline, "no /clock")
-        # Before any command it runs freely (camera off: far faster than real time).
-        t0, w0 = sim_now(), time.monotonic()
-        time.sleep(1.0)
-        free_rate = (sim_now() - t0) / (time.monotonic() - w0)
-        self.assertGreater(free_rate, 10.0)
-        # A driver at 5 Hz of wall time: the sim never gets more than LOCKSTEP past the
-        # newest stamp, so it runs at about LOCKSTEP x 5 = 0.5x real time.
-        # The first command reaches a simulator that is still running freely: it may be
-        # well past its stamp by then. Lockstep holds from the second one on.
-        ahead, stamps = [], []
-        for _ in range(15):
-            stamp = rospy.Time.now()
-            stamps.append(stamp.to_sec())
-            cmd = DriveCommand(mode=DriveCommand.SPEED, speed=0.5, direction=1)
-            cmd.header.stamp = stamp
-            pub.publish(cmd)
-            time.sleep(0.2)
-            ahead.append(sim_now() - stamp.to_sec())
-        span = sim_now() - stamps[1]
-        rospy.loginfo(
-            "lockstep: %.2f s of sim time in 2.8 s of wall time; ahead %s", span, [round(a, 2) for a in ahead]
-        )
-        self.assertLess(max(ahead[1:]), LOCKSTEP + 0.02)
-        self.assertLess(span, 14 * (LOCKSTEP + 0.02) + 0.5)
-        # Commands stop: after TIMEOUT of wall time it runs freely again.
-        time.sleep(TIMEOUT + 0.5)
-        t1 = sim_now()
-        time.sleep(1.0)
-        self.assertGreater(sim_now() - t1, 10.0, "still waiting for a driver that stopped")
-        while "lockstep_timeouts" not in diags or diags["lockstep_timeouts"] == "0":
+            self.assertLess(time.monotonic(), deadline, "the simulator never subscribed to /cmd_drive")
+        # No ready message yet: the clock stays at 0.
+        time.sleep(2.0)
+        self.assertEqual(sim_time(), 0.0, "the sim started before its driver was ready")
+        pub.publish(DriveCommand(mode=DriveCommand.SPEED, speed=0.0))  # ready: stamp 0
+
+        # A slow driver: each tick's command 0.1 s of wall time after the odometry that
+        # serves it (2 s of sim time at 0.5x real time). Before each command goes out, the
+        # sim must still be at or before that tick.
+        served, ahead = 0, []
+        next_tick = 1
+        while served < 40:
+            self.assertLess(time.monotonic(), deadline, f"only {served} ticks served")
+            with lock:
+                stamps = list(odoms)
+            tick = next_tick * PERIOD
+            # the odometry that is the newest state at the tick: s <= tick < s + ODOM_PERIOD
+            if not any(s <= tick + 1e-9 < s + ODOM_PERIOD for s in stamps):
+                time.sleep(0.005)
+                continue
             time.sleep(0.1)
-            self.assertLess(time.monotonic(), deadline, f"no lockstep timeout on /diagnostics: {diags}")
-        self.assertGreater(int(diags["lockstep_waits"]), 10)
+            ahead.append(sim_time() - tick)
+            cmd = DriveCommand(mode=DriveCommand.SPEED, speed=1.0)
+            cmd.header.stamp = rospy.Time.from_sec(tick)
+            pub.publish(cmd)
+            next_tick += 1
+            served += 1
+        rospy.loginfo("lockstep: sim time past each tick before its command: max %.3f s", max(ahead))
+        self.assertLessEqual(max(ahead), 1e-6, "the sim ran past a tick without its command")
+
+        # The driver goes away: the sim runs on alone, and the watchdog brakes the vehicle.
+        pub.unregister()
+        t0 = sim_time()
+        time.sleep(2.0)
+        self.assertGreater(sim_time() - t0, 5.0, "still waiting for a driver that is gone")
+        while True:
+            with lock:
+                state = dict(diags)
+            if state.get("driver_losses") == "1" and state.get("watchdog_braking") == "true":
+                break
+            self.assertLess(time.monotonic(), deadline, f"no driver loss and braking on /diagnostics: {state}")
+            time.sleep(0.1)
+        self.assertGreaterEqual(int(state["lockstep_waits"]), 30)
+        self.assertEqual(state["lockstep_timeouts"], "0")
 
 
 if __name__ == "__main__":

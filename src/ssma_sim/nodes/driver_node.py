@@ -7,11 +7,19 @@ its classes: the driver does not know the mobility it drives on); publishes cmd_
 at ~rate Hz of sim time, driver/goal and diagnostics; calls sim/reset_vehicle (random pose) when the driver gives up too
 often. The behaviour is ssma_sim.driver.RandomGoalDriver; its parameters come from the
 private namespace (config/driver.yaml), the world and vehicle limits from the sim's.
+
+Commands are computed on the odometry, not on a timer: each control tick t (k / rate s
+of sim time) is served by the odometry sample that is the newest state at t
+(ssma_sim.driver.ControlTicks) and stamped t. With a simulator in lockstep (its
+``/sim/lockstep`` is then the control period) the sim waits at t for that command, and the
+drive is the same on any load. Once subscribed (and holding the obstacle grid), the node
+sends one ready message, a hold command stamped 0, that starts a simulator in lockstep.
 """
 
 import dataclasses
 import math
 import sys
+import threading
 import time
 
 import numpy as np
@@ -24,12 +32,15 @@ from ssma_msgs.msg import DriveCommand as DriveCommandMsg
 from ssma_msgs.srv import ResetVehicle
 from ssma_sim.driver import (
     SIM_PARAMS,
+    ControlTicks,
+    DriveCommand,
     DriveMode,
     DriverConfig,
     DriverNodeConfig,
     DriverState,
     ObstacleGrid,
     RandomGoalDriver,
+    TimeMovedBackwards,
     node_configs,
 )
 from ssma_sim.params import ConfigError
@@ -44,22 +55,25 @@ def read_configs() -> tuple[DriverNodeConfig, DriverConfig]:
 class DriverNode:
     """Feeds ground truth to the driver and its commands to the vehicle."""
 
-    def __init__(self, config: DriverNodeConfig, driver_config: DriverConfig):
+    def __init__(self, config: DriverNodeConfig, driver_config: DriverConfig, ticks: ControlTicks):
         self._config = config
         self._driver_config = driver_config
         self._driver = RandomGoalDriver(driver_config)
-        self._odom = None
+        self._ticks = ticks
+        self._ready = threading.Event()
         self._last_goal = None
         self._last_goal_stamp = -math.inf
         self._last_diagnostics = -math.inf
-        self._last_tick = -math.inf
-        self._cmd_pub = rospy.Publisher("cmd_drive", DriveCommandMsg, queue_size=1)
-        self._goal_pub = rospy.Publisher("driver/goal", PointStamped, queue_size=1, latch=True)
-        self._diag_pub = rospy.Publisher("diagnostics", DiagnosticArray, queue_size=1)
+        self._cmd_pub = rospy.Publisher("cmd_drive", DriveCommandMsg, queue_size=100)
+        self._goal_pub = rospy.Publisher("driver/goal", PointStamped, queue_size=10, latch=True)
+        self._diag_pub = rospy.Publisher("diagnostics", DiagnosticArray, queue_size=10)
         self._reset = rospy.ServiceProxy("sim/reset_vehicle", ResetVehicle)
         self._obstacles = None
-        self._grid_wait_since = None
-        rospy.Subscriber("ground_truth/odom", Odometry, self._on_odom, queue_size=1)
+        self._have_grid = threading.Event()
+        # Every sample: each control tick needs the one that was the newest state at it.
+        self._odom_sub = rospy.Subscriber(
+            "ground_truth/odom", Odometry, self._on_odom, queue_size=1000, tcp_nodelay=True
+        )
         if config.avoid_obstacles:
             rospy.Subscriber("ground_truth/terrain", OccupancyGrid, self._on_terrain, queue_size=1)
 
@@ -81,57 +95,48 @@ class DriverNode:
             info.resolution,
             self._driver_config.avoid_clearance,
         )
+        if self._ready.is_set():
+            rospy.logwarn("driver: a new obstacle grid while driving (this run will not repeat exactly)")
         self._driver.set_obstacles(self._obstacles)
+        self._have_grid.set()
         rospy.loginfo("driver: steering around %d obstacle cells", int((data == 100).sum()))
 
-    def _on_odom(self, msg: Odometry) -> None:
-        self._odom = msg
-
-    def spin(self) -> None:
-        rate = rospy.Rate(self._config.rate)
-        while not rospy.is_shutdown():
-            self._tick()
-            try:
-                rate.sleep()
-            except rospy.ROSTimeMovedBackwardsException:
-                pass  # _tick starts the driver over
-            except rospy.ROSInterruptException:
+    def start(self, connect_timeout: float) -> None:
+        """Waits (wall time) for the obstacle grid and the simulator's connections, then
+        sends the ready message. Ticks are served from then on."""
+        if self._config.avoid_obstacles and not self._have_grid.wait(self._config.obstacles_timeout):
+            rospy.logwarn("driver: no ground_truth/terrain: driving without obstacle avoidance")
+        deadline = time.monotonic() + connect_timeout
+        while not rospy.is_shutdown() and time.monotonic() < deadline:
+            if self._cmd_pub.get_num_connections() > 0 and self._odom_sub.get_num_connections() > 0:
                 break
+            time.sleep(0.01)
+        else:
+            if not rospy.is_shutdown():
+                rospy.logwarn("driver: no simulator connected after %.0f s: sending ready anyway", connect_timeout)
+        self._ready.set()
+        self._cmd_pub.publish(self._command(DriveCommand(mode=DriveMode.SPEED), rospy.Time()))
 
-    def _start_over(self) -> None:
-        rospy.logwarn("driver: sim time jumped back: the driver starts over")
+    def _on_odom(self, msg: Odometry) -> None:
+        if not self._ready.is_set():
+            return
+        try:
+            ticks = self._ticks.due(msg.header.stamp.to_sec())
+        except TimeMovedBackwards as error:
+            self._start_over(str(error))
+            ticks = self._ticks.due(msg.header.stamp.to_sec())
+        for tick in ticks:
+            self._tick(rospy.Time.from_sec(tick), msg)
+
+    def _start_over(self, why: str) -> None:
+        rospy.logwarn("driver: sim time jumped back (%s): the driver starts over", why)
         self._driver = RandomGoalDriver(self._driver_config)
         self._driver.set_obstacles(self._obstacles)
+        self._ticks = ControlTicks(self._ticks.period, self._ticks.odom_period)
         self._last_goal_stamp = self._last_diagnostics = -math.inf
 
-    def _tick(self) -> None:
-        odom = self._odom
-        if odom is None:
-            if rospy.get_time() > 5.0:  # the simulator's first odometry takes a moment
-                rospy.logwarn_throttle(5.0, "driver: no ground_truth/odom yet")
-            return
-        now = rospy.Time.now()
-        if self._config.avoid_obstacles and self._obstacles is None:
-            # Drive only once the obstacles are known; hold the vehicle (stamped, so a
-            # simulator in lockstep waits) for up to obstacles_timeout s of wall time.
-            if self._grid_wait_since is None:
-                self._grid_wait_since = time.monotonic()
-            if time.monotonic() - self._grid_wait_since < self._config.obstacles_timeout:
-                hold = DriveCommandMsg(mode=int(DriveMode.SPEED), speed=0.0)
-                hold.header.stamp = now
-                hold.header.frame_id = "base_link"
-                self._cmd_pub.publish(hold)
-                return
-            rospy.logwarn_once("driver: no ground_truth/terrain: driving without obstacle avoidance")
-        if now.to_sec() < self._last_tick:
-            self._start_over()
-        self._last_tick = now.to_sec()
-        p, q = odom.pose.pose.position, odom.pose.pose.orientation
-        yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-        out = self._driver.step(now.to_sec(), p.x, p.y, yaw, odom.twist.twist.linear.x)
-        if out.want_reset:
-            self._reset_vehicle()
-        c = out.command
+    @staticmethod
+    def _command(c: DriveCommand, stamp: rospy.Time) -> DriveCommandMsg:
         msg = DriveCommandMsg(
             mode=int(c.mode),
             speed=c.speed,
@@ -140,9 +145,17 @@ class DriverNode:
             direction=c.direction,
             brake=c.brake,
         )
-        msg.header.stamp = now
+        msg.header.stamp = stamp
         msg.header.frame_id = "base_link"
-        self._cmd_pub.publish(msg)
+        return msg
+
+    def _tick(self, now: rospy.Time, odom: Odometry) -> None:
+        p, q = odom.pose.pose.position, odom.pose.pose.orientation
+        yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+        out = self._driver.step(now.to_sec(), p.x, p.y, yaw, odom.twist.twist.linear.x)
+        if out.want_reset:
+            self._reset_vehicle(now)
+        self._cmd_pub.publish(self._command(out.command, now))
         # Re-sent each second so that a late rviz or rosbag still sees the goal.
         if out.goal is not None and (out.goal != self._last_goal or now.to_sec() - self._last_goal_stamp >= 1.0):
             goal = PointStamped()
@@ -155,7 +168,9 @@ class DriverNode:
             self._publish_diagnostics(now, out.state)
             self._last_diagnostics = now.to_sec()
 
-    def _reset_vehicle(self) -> None:
+    def _reset_vehicle(self, now: rospy.Time) -> None:
+        # A simulator in lockstep is waiting at ``now`` for this tick's command: the reset
+        # happens at that instant, before the command.
         rospy.logwarn(
             "driver: gave up %d times in a row: resetting the vehicle",
             self._driver_config.resets_after_giveups,
@@ -170,7 +185,7 @@ class DriverNode:
             rospy.loginfo("driver: vehicle reset to (%.1f, %.1f)", response.x, response.y)
         else:
             rospy.logerr("driver: sim/reset_vehicle failed: %s", message)
-        self._driver.on_reset(rospy.get_time(), success)
+        self._driver.on_reset(now.to_sec(), success)
 
     def _publish_diagnostics(self, now: rospy.Time, state: DriverState) -> None:
         stats = dataclasses.asdict(self._driver.stats)
@@ -183,28 +198,45 @@ class DriverNode:
         self._diag_pub.publish(array)
 
 
+def control_ticks(config: DriverNodeConfig) -> ControlTicks:
+    """The control period: the simulator's lockstep period when it has one (the two must
+    agree, or the sim would wait for ticks the driver does not serve), else 1 / ~rate."""
+    lockstep = float(rospy.get_param("/sim/lockstep", 0.0) or 0.0)
+    period = 1.0 / config.rate
+    if lockstep > 0:
+        if abs(lockstep - period) > 1e-9:
+            rospy.loginfo("driver: the simulator's lockstep sets the control period: %.3f s (~rate %.1f Hz)", lockstep, config.rate)
+        period = lockstep
+    odom_rate = float(rospy.get_param("/sim/sensors/odom_rate", ODOM_RATE))
+    return ControlTicks(period, 1.0 / odom_rate)
+
+
+#: Hz of the simulator's ground_truth/odom when its parameter is not set (config/sensors.yaml)
+ODOM_RATE = 50.0
+#: s of wall time the driver waits for the simulator's connections before its ready message
+CONNECT_TIMEOUT = 60.0
+
+
 def main() -> int:
     rospy.init_node("driver")
-    # The simulator's parameters first (roslaunch sets them before it starts the nodes),
-    # then cmd_drive is advertised, then sim time: a simulator in lockstep waits for this
-    # publisher before it starts its clock.
+    # The simulator's parameters first (roslaunch sets them before it starts the nodes).
+    deadline = time.monotonic() + 5.0
     while not rospy.is_shutdown() and not all(rospy.has_param(name) for name in SIM_PARAMS.values()):
-        if rospy.Time.now().to_sec() > 5.0:
-            break  # a running simulator without them: read_configs names the missing one
+        if time.monotonic() > deadline:
+            break  # read_configs names the missing one
         time.sleep(0.05)
     if rospy.is_shutdown():
         return 0
     try:
         config, driver_config = read_configs()
-    except ConfigError as error:
-        rospy.logfatal("driver: parameter %s: %s", error.key, error.reason)
+        ticks = control_ticks(config)
+    except (ConfigError, ValueError) as error:
+        key, reason = (error.key, error.reason) if isinstance(error, ConfigError) else ("/sim/sensors/odom_rate", str(error))
+        rospy.logfatal("driver: parameter %s: %s", key, reason)
         return 1
-    node = DriverNode(config, driver_config)
-    while not rospy.is_shutdown() and rospy.Time.now().is_zero():
-        time.sleep(0.05)  # wall time: sim time does not run before /clock does
-    if rospy.is_shutdown():
-        return 0
-    node.spin()
+    node = DriverNode(config, driver_config, ticks)
+    node.start(CONNECT_TIMEOUT)
+    rospy.spin()
     return 0
 
 

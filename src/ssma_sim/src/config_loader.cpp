@@ -177,7 +177,7 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root) {
   top.boolean("publish_ground_truth_tf", &s.publish_ground_truth_tf);
   top.number("stop_after", &s.stop_after, 0.0, 1e7);
   top.number("lockstep", &s.lockstep, 0.0, 10.0);
-  top.positive("lockstep_timeout", &s.lockstep_timeout, 60.0);
+  top.positive("lockstep_timeout", &s.lockstep_timeout, 3600.0);
   top.positive("lockstep_start_timeout", &s.lockstep_start_timeout, 600.0);
   top.string("spawn", &s.spawn, {"origin", "random"});
 

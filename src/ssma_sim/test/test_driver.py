@@ -430,3 +430,31 @@ def test_backs_off_a_wall_ahead_instead_of_driving_into_it():
     # driving on along the freest arc (no back-off) ran into it.
     assert closest[config.avoid_backoff] > 0.5
     assert closest[0.0] < 0.5
+
+
+def test_control_ticks_are_served_by_the_newest_odometry_at_each_tick():
+    from ssma_sim.driver import ControlTicks, TimeMovedBackwards
+
+    ticks = ControlTicks(0.05, 0.02)  # 20 Hz control on 50 Hz odometry
+    served = {round(s, 2): ticks.due(s) for s in [0.02 * k for k in range(1, 16)]}
+    # 0.05 from 0.04 (0.04 <= 0.05 < 0.06), 0.10 from 0.10, 0.15 from 0.14, 0.20 from 0.20, ...
+    assert {s: [round(t, 2) for t in v] for s, v in served.items() if v} == {
+        0.04: [0.05],
+        0.1: [0.1],
+        0.14: [0.15],
+        0.2: [0.2],
+        0.24: [0.25],
+        0.3: [0.3],
+    }
+    # No tick drifts: the 6000th is k * period exactly, served once.
+    long = ControlTicks(0.05, 0.02)
+    all_ticks = [t for k in range(1, 15001) for t in long.due(k * 0.02)]
+    assert len(all_ticks) == 6000 and all_ticks[-1] == 6000 * 0.05
+    assert all(b > a for a, b in zip(all_ticks, all_ticks[1:]))
+    # A gap in the odometry skips the ticks it held; time going back is refused.
+    gap = ControlTicks(0.05, 0.02)
+    assert gap.due(0.04) == [0.05] and gap.due(0.30) == [pytest.approx(0.30)]
+    with pytest.raises(TimeMovedBackwards):
+        gap.due(0.10)
+    with pytest.raises(ValueError):
+        ControlTicks(0.0, 0.02)

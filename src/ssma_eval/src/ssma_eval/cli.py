@@ -23,6 +23,7 @@ COMMANDS = (
     Command("scenario", "ssma_eval.pipeline", "the whole paper headless: collect, train, evaluate, report"),
     Command("collect", "ssma_eval.scenario", "one headless collection run (sim, driver, rosbag) into results/"),
     Command("summary", "ssma_eval.bag_summary", "summarize the simulated run in a bag"),
+    Command("bag-hash", "ssma_eval.bag_hash", "per-topic content hashes of a bag (same seed, same hashes)"),
     Command("dataset", "ssma_learning.ros.dataset_command", "labeled proprioceptive windows from sim bags"),
     Command("train-lstm", "ssma_learning.commands", "train the proprioceptive LSTM (sim or BorealTC logs)"),
     Command("train-cnn", "ssma_learning.ros.cnn_command", "train the BEV segmentation CNN on bev-dataset runs"),

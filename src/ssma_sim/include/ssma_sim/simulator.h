@@ -22,14 +22,19 @@ struct SimConfig {
   double real_time_factor = 0.0;       //!< 0 as fast as possible, k: k times real time
   bool publish_ground_truth_tf = true;  //!< publish odom->base_link from ground truth
   double stop_after = 0.0;             //!< s of sim time, then stop (0 never)
-  /// s of sim time the node may run past the stamp of the newest DriveCommand before it
-  /// waits for the next one (0: never waits). Engages with the first stamped command.
+  /// Strict lockstep with a driver, s of sim time of its control period (0: off). At every
+  /// multiple of it the node, once that instant's sensors are published, holds the sim until
+  /// it has the driver's DriveCommand stamped with that instant; commands act from their
+  /// stamp. The same seed and config then give the same run on any load. A whole number of
+  /// physics steps. Engages with the driver's first command (its ready message, stamp 0).
   double lockstep = 0.0;
-  double lockstep_timeout = 1.0;       //!< s of wall time waited before running on without one
-  /// With lockstep: s of wall time to wait, before the first step, for a cmd_drive publisher
-  /// to connect (a driver starting on a loaded machine would otherwise find the vehicle
-  /// seconds of sim time on, braked by the watchdog, its first commands unheard).
-  double lockstep_start_timeout = 20.0;
+  /// s of wall time a tick waits for a connected but silent driver before the sim runs on
+  /// without it (counted; such a run does not repeat exactly). A driver whose publisher
+  /// disconnects is not waited for at all: the watchdog brakes the vehicle.
+  double lockstep_timeout = 30.0;
+  /// With lockstep: s of wall time to wait, before the first step, for the driver's ready
+  /// message (the clock stays at 0 meanwhile, so the drive starts at the same sim time).
+  double lockstep_start_timeout = 30.0;
   std::string spawn = "origin";        //!< origin | random
 };
 

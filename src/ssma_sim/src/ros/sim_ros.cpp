@@ -8,6 +8,7 @@
 #include <sensor_msgs/Image.h>
 #include <sensor_msgs/Imu.h>
 #include <sensor_msgs/NavSatFix.h>
+#include <tf2_msgs/TFMessage.h>
 #include <visualization_msgs/Marker.h>
 
 #include <cmath>
@@ -58,6 +59,16 @@ SimNode::SimNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
   const SimulatorConfig config = loadSimulatorConfig(root);
   pnh.param<std::string>("ground_truth_dir", ground_truth_dir_, "");
   pnh.param<std::string>("stats_file", stats_file_, "");
+  pnh.param<std::string>("bag", bag_path_, "");
+  std::string bag_compression;
+  pnh.param<std::string>("bag_compression", bag_compression, "lz4");
+  if (bag_compression != "lz4" && bag_compression != "none")
+    throw ConfigError("bag_compression: expected lz4 or none, got '" + bag_compression + "'");
+  const double lockstep_steps = config.sim.lockstep * config.sim.physics_rate;
+  lockstep_steps_ = static_cast<uint64_t>(std::llround(lockstep_steps));
+  if (config.sim.lockstep > 0.0 && (lockstep_steps_ == 0 || std::abs(lockstep_steps - lockstep_steps_) > 1e-6))
+    throw ConfigError("lockstep: must be a whole number of physics steps (1/physics_rate s), got " +
+                      std::to_string(config.sim.lockstep));
 
   sim_ = std::make_unique<Simulator>(config);
   const World& w = sim_->world();
@@ -68,6 +79,7 @@ SimNode::SimNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
     renderer_ = std::make_unique<TerrainRenderer>(w, sim_->camera());
   }
   if (!ground_truth_dir_.empty()) saveGroundTruth(w, ground_truth_dir_);
+  if (!bag_path_.empty()) bag_ = std::make_unique<BagRecorder>(bag_path_, bag_compression == "lz4", ros::this_node::getName());
 
   // Queues of ~20 s of sim time (2 s for images): at 12x real time a 100-message queue
   // is 80 ms of wall time, and a rosbag starved that long on a loaded machine lost a
@@ -98,68 +110,105 @@ void SimNode::run() {
   wall_start_ = std::chrono::steady_clock::now();
   publishClock();
   publishStatic();
-  if (sc.lockstep > 0.0) {
-    const auto give_up = std::chrono::steady_clock::now() + std::chrono::duration<double>(sc.lockstep_start_timeout);
-    while (ros::ok() && drive_sub_.getNumPublishers() == 0 && std::chrono::steady_clock::now() < give_up) {
-      ros::spinOnce();
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    if (drive_sub_.getNumPublishers() == 0)
-      ROS_WARN("sim: lockstep: no cmd_drive publisher after %.0f s: starting without one", sc.lockstep_start_timeout);
+  if (lockstep_steps_ > 0) {
+    waitForDriverReady();
     wall_start_ = std::chrono::steady_clock::now();
   }
   while (ros::ok()) {
     const SensorEvents ev = sim_->step();
-    if (ev.clock) {
-      publishClock();
-      // Commands are taken between clock ticks, so they act in sim-time order.
-      ros::spinOnce();
-      if (sc.lockstep > 0.0) waitForDriver();
-      if (sc.real_time_factor > 0.0) {
-        const double ahead = sim_->time() / sc.real_time_factor - wallSeconds();
-        if (ahead > 0) std::this_thread::sleep_for(std::chrono::duration<double>(ahead));
-      }
-    }
+    if (ev.clock) publishClock();
     if (ev.imu) publishImu();
     if (ev.state) publishState();
     if (ev.odom) publishOdom();
     if (ev.gps) publishGps();
     if (ev.camera && renderer_) publishCamera();
     if (sim_->steps() % static_cast<uint64_t>(sc.physics_rate) == 0) publishDiagnostics();
+    // Commands are taken after the sensors of the instant are out: a driver's command for
+    // this instant is computed from them, and it acts from this step on.
+    if (ev.clock || lockstepTick()) {
+      ros::spinOnce();
+      applyDueCommands();
+      if (lockstepTick()) waitForDriver();
+    }
+    if (ev.clock && sc.real_time_factor > 0.0) {
+      const double ahead = sim_->time() / sc.real_time_factor - wallSeconds();
+      if (ahead > 0) std::this_thread::sleep_for(std::chrono::duration<double>(ahead));
+    }
     if (sc.stop_after > 0.0 && sim_->time() >= sc.stop_after) {
       ROS_INFO("sim: stop_after %.1f s of sim time reached (%.1f s wall)", sc.stop_after, wallSeconds());
       break;
     }
   }
+  if (bag_) {
+    bag_->close();
+    ROS_INFO("sim: bag %s written", bag_->path().c_str());
+  }
   writeStats();
 }
 
+void SimNode::waitForDriverReady() {
+  // The drive must start at the same sim time whatever the load: the clock stays at 0 until
+  // the driver says it is ready (a DriveCommand stamped 0, sent once it is subscribed to
+  // what it needs), or lockstep_start_timeout s of wall time have passed.
+  const SimConfig& sc = sim_->config().sim;
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::duration<double>(sc.lockstep_start_timeout);
+  while (ros::ok() && !driver_engaged_ && std::chrono::steady_clock::now() < give_up) {
+    ros::spinOnce();
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  started_with_driver_ = driver_engaged_;
+  if (!driver_engaged_)
+    ROS_WARN("sim: lockstep: no driver ready after %.0f s of wall time: starting without one (this run will not "
+             "repeat exactly)",
+             sc.lockstep_start_timeout);
+}
+
+void SimNode::applyDueCommands() {
+  const double now_s = sim_->time() + 1e-9;
+  while (!pending_commands_.empty() && pending_commands_.front().first <= now_s) {
+    sim_->command(pending_commands_.front().second);
+    pending_commands_.pop_front();
+  }
+}
+
 void SimNode::waitForDriver() {
-  // A driver that cannot keep up (a loaded machine, a fast real-time factor) would miss
-  // its control periods and the watchdog would brake the vehicle: the drive would depend
-  // on the machine. Wait for it instead, as long as it is there.
-  const double limit = sim_->config().sim.lockstep;
-  if (last_command_stamp_ < 0.0 || sim_->time() <= last_command_stamp_ + limit) return;
+  // Strict lockstep: at each control tick the sim holds until it has the driver's command
+  // stamped with this instant, however long the driver takes, so that a loaded machine
+  // changes how long a run takes but not what happens in it. It stops waiting only when
+  // the driver is gone (its publisher disconnected: the watchdog then brakes the vehicle)
+  // or silent for lockstep_timeout s of wall time; both are counted, and such a run does
+  // not repeat exactly.
+  if (!driver_engaged_) return;
+  const double tick = sim_->time() - 1e-9;
+  if (last_command_stamp_ >= tick) return;
   ++lockstep_waits_;
   const auto give_up = std::chrono::steady_clock::now() +
                        std::chrono::duration<double>(sim_->config().sim.lockstep_timeout);
-  while (ros::ok() && last_command_stamp_ >= 0.0 && sim_->time() > last_command_stamp_ + limit) {
-    if (std::chrono::steady_clock::now() > give_up) {
-      ++lockstep_timeouts_;
-      ROS_WARN("sim: lockstep: no DriveCommand for %.1f s of wall time: running on until the next one",
-               sim_->config().sim.lockstep_timeout);
-      last_command_stamp_ = -1.0;
+  while (ros::ok() && last_command_stamp_ < tick) {
+    if (drive_sub_.getNumPublishers() == 0) {
+      ++driver_losses_;
+      driver_engaged_ = false;
+      ROS_WARN("sim: lockstep: the driver's cmd_drive publisher is gone at %.2f s: running on without it",
+               sim_->time());
       return;
     }
-    std::this_thread::sleep_for(std::chrono::microseconds(200));
+    if (std::chrono::steady_clock::now() > give_up) {
+      ++lockstep_timeouts_;
+      driver_engaged_ = false;
+      ROS_WARN("sim: lockstep: no DriveCommand for %.2f s after %.1f s of wall time: running on until the next one",
+               sim_->time(), sim_->config().sim.lockstep_timeout);
+      return;
+    }
+    std::this_thread::sleep_for(std::chrono::microseconds(100));
     ros::spinOnce();
+    applyDueCommands();
   }
 }
 
 void SimNode::publishClock() {
   rosgraph_msgs::Clock c;
   c.clock = now();
-  clock_pub_.publish(c);
+  emit(clock_pub_, c);
 }
 
 void SimNode::publishStatic() {
@@ -170,6 +219,9 @@ void SimNode::publishStatic() {
   tfs.push_back(stamped(sim_->camera().baseToCameraLink(), "base_link", "camera_link", t));
   tfs.push_back(stamped(CameraModel::linkToOptical(), "camera_link", "camera_optical_frame", t));
   static_tf_.sendTransform(tfs);
+  tf2_msgs::TFMessage static_msg;
+  static_msg.transforms = tfs;
+  record("/tf_static", static_msg, true);
 
   const World& w = sim_->world();
   nav_msgs::OccupancyGrid grid;
@@ -183,13 +235,20 @@ void SimNode::publishStatic() {
   grid.info.origin.position.y = w.origin_y - 0.5 * w.resolution;
   grid.info.origin.orientation.w = 1.0;
   grid.data = w.classGrid();
-  terrain_pub_.publish(grid);
+  emit(terrain_pub_, grid, true);
   grid.data = w.typeGrid();
-  terrain_type_pub_.publish(grid);
+  emit(terrain_type_pub_, grid, true);
   // For rviz's costmap colour scheme: low red-ish, medium mid, high blue-ish, obstacles lethal.
   grid.data = w.classGrid();
   for (int8_t& v : grid.data) v = v == 0 ? 90 : (v == 1 ? 50 : (v == 2 ? 10 : 100));
-  terrain_display_pub_.publish(grid);
+  emit(terrain_display_pub_, grid, true);
+}
+
+void SimNode::sendTransforms(const std::vector<geometry_msgs::TransformStamped>& tfs) {
+  tf_.sendTransform(tfs);
+  tf2_msgs::TFMessage m;
+  m.transforms = tfs;
+  record("/tf", m);
 }
 
 void SimNode::publishImu() {
@@ -215,7 +274,7 @@ void SimNode::publishImu() {
     m.angular_velocity_covariance[4 * i] = gg;
     m.linear_acceleration_covariance[4 * i] = ga;
   }
-  imu_pub_.publish(m);
+  emit(imu_pub_, m);
 }
 
 void SimNode::publishState() {
@@ -239,7 +298,7 @@ void SimNode::publishState() {
     m.sinkage[i] = s.sinkage[i];
     m.wheel_contact[i] = s.contact[i];
   }
-  state_pub_.publish(m);
+  emit(state_pub_, m);
 }
 
 void SimNode::publishOdom() {
@@ -264,7 +323,7 @@ void SimNode::publishOdom() {
   o.twist.twist.angular.x = ang.x();
   o.twist.twist.angular.y = ang.y();
   o.twist.twist.angular.z = ang.z();
-  odom_pub_.publish(o);
+  emit(odom_pub_, o);
 
   std::vector<geometry_msgs::TransformStamped> tfs;
   if (sim_->config().sim.publish_ground_truth_tf) tfs.push_back(stamped(T, "odom", "base_link", t));
@@ -275,7 +334,7 @@ void SimNode::publishOdom() {
     wt.linear() = (Eigen::AngleAxisd(w.steer, Eigen::Vector3d::UnitZ())).toRotationMatrix();
     tfs.push_back(stamped(wt, "base_link", kWheelFrames[i], t));
   }
-  tf_.sendTransform(tfs);
+  sendTransforms(tfs);
 
   if (sim_->steps() % static_cast<uint64_t>(sim_->config().sim.physics_rate) == 0) {
     visualization_msgs::Marker mk;
@@ -293,7 +352,7 @@ void SimNode::publishOdom() {
     mk.color.g = 0.5f;
     mk.color.b = 0.0f;
     mk.color.a = 1.0f;
-    marker_pub_.publish(mk);
+    emit(marker_pub_, mk);
   }
 }
 
@@ -310,7 +369,7 @@ void SimNode::publishGps() {
   m.position_covariance[0] = m.position_covariance[4] = f.horizontal_sigma * f.horizontal_sigma;
   m.position_covariance[8] = 4.0 * f.horizontal_sigma * f.horizontal_sigma;
   m.position_covariance_type = sensor_msgs::NavSatFix::COVARIANCE_TYPE_DIAGONAL_KNOWN;
-  gps_pub_.publish(m);
+  emit(gps_pub_, m);
 }
 
 void SimNode::publishCamera() {
@@ -333,7 +392,7 @@ void SimNode::publishCamera() {
   img.encoding = "rgb8";
   img.step = img.width * 3;
   img.data = rgb_;
-  image_pub_.publish(img);
+  emit(image_pub_, img);
   sensor_msgs::CameraInfo info;
   info.header = img.header;
   info.width = img.width;
@@ -347,7 +406,7 @@ void SimNode::publishCamera() {
       info.P[4 * r + c] = K(r, c);
     }
   info.R[0] = info.R[4] = info.R[8] = 1.0;
-  info_pub_.publish(info);
+  emit(info_pub_, info);
 }
 
 void SimNode::publishDiagnostics() {
@@ -376,10 +435,12 @@ void SimNode::publishDiagnostics() {
   kv("rejected_commands", std::to_string(rejected_commands_));
   kv("lockstep_waits", std::to_string(lockstep_waits_));
   kv("lockstep_timeouts", std::to_string(lockstep_timeouts_));
+  kv("driver_losses", std::to_string(driver_losses_));
+  kv("driver_engaged", driver_engaged_ ? "true" : "false");
   kv("resets", std::to_string(resets_));
   kv("watchdog_braking", sim_->watchdogActive() ? "true" : "false");
   a.status.push_back(s);
-  diag_pub_.publish(a);
+  emit(diag_pub_, a);
 }
 
 void SimNode::writeStats() const {
@@ -394,7 +455,28 @@ void SimNode::writeStats() const {
         << ", \"wall_time_s\": " << wall << ", \"camera_frames\": " << camera_frames_
         << ", \"physics_steps\": " << sim_->steps() << ", \"render_ms_mean\": "
         << (camera_frames_ ? render_ms_total_ / camera_frames_ : 0.0) << ", \"rejected_commands\": "
-        << rejected_commands_ << ", \"lockstep_waits\": " << lockstep_waits_ << ", \"lockstep_timeouts\": " << lockstep_timeouts_ << ", \"resets\": " << resets_ << ", \"seed\": " << sim_->world().seed << "}\n";
+        << rejected_commands_ << ", \"resets\": " << resets_ << ", \"seed\": " << sim_->world().seed;
+    // Lockstep: a run repeats exactly when it started with its driver and never ran on
+    // without it.
+    const bool lockstep = lockstep_steps_ > 0;
+    out << ", \"lockstep\": {\"period_s\": " << sim_->config().sim.lockstep
+        << ", \"started_with_driver\": " << (started_with_driver_ ? "true" : "false")
+        << ", \"waits\": " << lockstep_waits_ << ", \"timeouts\": " << lockstep_timeouts_
+        << ", \"driver_losses\": " << driver_losses_ << ", \"reproducible\": "
+        << (lockstep && started_with_driver_ && lockstep_timeouts_ == 0 && driver_losses_ == 0 ? "true" : "false")
+        << "}";
+    out << ", \"bag\": ";
+    if (bag_path_.empty())
+      out << "null";
+    else
+      out << "\"" << std::filesystem::path(bag_path_).filename().string() << "\"";
+    out << ", \"published\": {";
+    bool first = true;
+    for (const auto& [topic, n] : published_) {
+      out << (first ? "" : ", ") << "\"" << topic << "\": " << n;
+      first = false;
+    }
+    out << "}}\n";
   }
   std::filesystem::rename(tmp, stats_file_);
 }
@@ -408,13 +490,23 @@ void SimNode::onDriveCommand(const ssma_msgs::DriveCommand::ConstPtr& msg) {
   c.accelerator = msg->accelerator;
   c.direction = msg->direction;
   c.brake = msg->brake;
-  if (!sim_->command(c)) {
+  record(drive_sub_.getTopic(), *msg);
+  if (!c.valid()) {
     ++rejected_commands_;
     ROS_WARN_THROTTLE(5.0, "sim: dropped an invalid DriveCommand (NaN/inf or out of range); %lu so far",
                       static_cast<unsigned long>(rejected_commands_));
-  } else if (!msg->header.stamp.isZero()) {
-    last_command_stamp_ = std::max(last_command_stamp_, msg->header.stamp.toSec());
+    return;
   }
+  // A driver engages lockstep with its first command: the ready message (stamped 0) or,
+  // after a restart, whatever it sends first.
+  if (lockstep_steps_ > 0) driver_engaged_ = true;
+  const double stamp = msg->header.stamp.toSec();
+  if (msg->header.stamp.isZero() || lockstep_steps_ == 0 || stamp <= sim_->time() + 1e-9) {
+    sim_->command(c);
+  } else {
+    pending_commands_.emplace_back(stamp, c);  // ahead of the sim: it acts at its stamp
+  }
+  if (!msg->header.stamp.isZero()) last_command_stamp_ = std::max(last_command_stamp_, stamp);
 }
 
 void SimNode::onTwist(const geometry_msgs::Twist::ConstPtr& msg) {
@@ -424,6 +516,7 @@ void SimNode::onTwist(const geometry_msgs::Twist::ConstPtr& msg) {
   const double wb = sim_->vehicle().config().wheelbase;
   c.steering = std::abs(msg->linear.x) > 0.05 ? std::atan(wb * msg->angular.z / msg->linear.x) : 0.0;
   if (!std::isfinite(msg->angular.z)) c.steering = NAN;
+  record(twist_sub_.getTopic(), *msg);
   if (!sim_->command(c)) {
     ++rejected_commands_;
     ROS_WARN_THROTTLE(5.0, "sim: dropped an invalid Twist on cmd_vel");

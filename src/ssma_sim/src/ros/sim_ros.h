@@ -6,13 +6,17 @@
 #include <tf2_ros/transform_broadcaster.h>
 
 #include <chrono>
+#include <deque>
+#include <map>
 #include <memory>
 #include <string>
+#include <utility>
 
 #include "ssma_msgs/DriveCommand.h"
 #include "ssma_msgs/ResetVehicle.h"
 #include "ssma_sim/simulator.h"
 #include "ssma_sim/terrain_renderer.h"
+#include "bag_recorder.h"
 #include <geometry_msgs/Twist.h>
 
 namespace ssma_sim {
@@ -34,6 +38,24 @@ class SimNode {
   void publishCamera();
   void publishDiagnostics();
   void writeStats() const;
+  /// Publishes `msg` on `pub`, counts it and, when recording, writes it to the bag.
+  template <class M>
+  void emit(ros::Publisher& pub, const M& msg, bool latched = false) {
+    pub.publish(msg);
+    record(pub.getTopic(), msg, latched);
+  }
+  /// Counts a message of `topic` as published and writes it to the bag when recording.
+  template <class M>
+  void record(const std::string& topic, const M& msg, bool latched = false) {
+    ++published_[topic];
+    if (bag_) bag_->write(topic, now(), msg, latched);
+  }
+  void sendTransforms(const std::vector<geometry_msgs::TransformStamped>& tfs);
+  // Lockstep (SimConfig::lockstep).
+  void waitForDriverReady();
+  void applyDueCommands();
+  void waitForDriver();
+  bool lockstepTick() const { return lockstep_steps_ > 0 && sim_->steps() % lockstep_steps_ == 0; }
   void onDriveCommand(const ssma_msgs::DriveCommand::ConstPtr& msg);
   void onTwist(const geometry_msgs::Twist::ConstPtr& msg);
   bool onReset(ssma_msgs::ResetVehicle::Request& req, ssma_msgs::ResetVehicle::Response& res);
@@ -52,12 +74,21 @@ class SimNode {
   std::chrono::steady_clock::time_point wall_start_;
   uint64_t camera_frames_ = 0;
   uint64_t rejected_commands_ = 0;
-  // Lockstep (SimConfig::lockstep): sim time of the newest valid stamped DriveCommand
-  // (negative: none yet, or the driver timed out and lockstep waits for it to return).
+  // Lockstep (SimConfig::lockstep): physics steps of a control period (0: off); whether a
+  // driver is engaged (its ready message or a stamped command came, and its publisher is
+  // still connected); the stamp of the newest valid stamped DriveCommand; the commands
+  // stamped later than the sim's time, applied when it gets there.
+  uint64_t lockstep_steps_ = 0;
+  bool driver_engaged_ = false;
+  bool started_with_driver_ = false;
   double last_command_stamp_ = -1.0;
-  uint64_t lockstep_waits_ = 0;     //!< clock ticks that waited for a command
-  uint64_t lockstep_timeouts_ = 0;  //!< waits that gave up after lockstep_timeout
-  void waitForDriver();
+  std::deque<std::pair<double, DriveCommand>> pending_commands_;
+  uint64_t lockstep_waits_ = 0;     //!< control ticks that had to wait for their command
+  uint64_t lockstep_timeouts_ = 0;  //!< waits given up after lockstep_timeout s of wall time
+  uint64_t driver_losses_ = 0;      //!< times the driver's cmd_drive publisher went away
+  std::map<std::string, uint64_t> published_;  //!< messages published per topic
+  std::unique_ptr<BagRecorder> bag_;
+  std::string bag_path_;
   uint64_t resets_ = 0;
   double render_ms_total_ = 0.0;
   double last_diag_wall_ = 0.0;
