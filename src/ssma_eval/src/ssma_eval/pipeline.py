@@ -33,6 +33,7 @@ import argparse
 import concurrent.futures
 import dataclasses
 import datetime
+import hashlib
 import json
 import os
 import pathlib
@@ -59,8 +60,9 @@ class PipelineConfig:
     #: s of sim time of the self-supervised drive (the head learns only the looks it drives
     #: over: in 300 s runs 5 and 7 crossed little or no snow, low recall 50 and 82 %)
     ssl_duration: float = 600.0
-    #: real-time factor of the camera-less drives (unthrottled they outrun rosbag and the driver)
-    proprio_real_time_factor: float = 12.0
+    #: real-time factor of the camera-less drives; 0: as fast as they run (the sim waits for
+    #: its driver and writes its own bag, so nothing is lost or driven differently)
+    proprio_real_time_factor: float = 0.0
     jobs: int = 2  #: collection runs at a time
     snapshots: bool = True  #: rviz snapshots of the ssl world's drive
     threads: int = 2  #: torch threads of the training stages
@@ -190,7 +192,12 @@ class Stages:
             futures = [heavy_pool.submit(one, *w) for w in camera] + [light_pool.submit(one, *w) for w in light]
             for future in futures:
                 name, code, summary = future.result()
-                results[name] = {"exit": code, "sim": summary.get("sim"), "seed": summary.get("seed")}
+                results[name] = {
+                    "exit": code,
+                    "sim": summary.get("sim"),
+                    "seed": summary.get("seed"),
+                    "collection": summary.get("collection"),
+                }
         results = {name: results[name] for name, _ in worlds if name in results}
         failed = [n for n, r in results.items() if r["exit"] != 0]
         status = "ok" if not failed else "failed"
@@ -328,6 +335,48 @@ class Stages:
 
 
 # -- results -------------------------------------------------------------------------
+def collection_summary(worlds: dict) -> dict:
+    """summary.json's ``collection``: messages the simulators published that are not in
+    their bags (``lost_messages``, 0 when nothing was lost; None when a world could not be
+    checked), and whether every world's drive repeats exactly (lockstep held throughout)."""
+    per = {name: (w.get("collection") or {}) for name, w in worlds.items()}
+    lost = [c.get("lost_messages") for c in per.values()]
+    return {
+        "lost_messages": None if not per or any(n is None for n in lost) else int(sum(lost)),
+        "reproducible": bool(per) and all(c.get("reproducible") is True for c in per.values()),
+        "worlds": {
+            name: {k: c.get(k) for k in ("lost_messages", "reproducible", "bag_sha256")} for name, c in per.items()
+        },
+    }
+
+
+def _sha256_of_files(paths: list[pathlib.Path], root: pathlib.Path) -> str:
+    digest = hashlib.sha256()
+    for path in sorted(paths):
+        digest.update(f"{path.relative_to(root)}\n".encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def fingerprint(root: pathlib.Path, config: PipelineConfig, worlds: dict, git: dict) -> dict:
+    """What a run's figures are a function of: the code (commit, and whether tracked files
+    differed from it), the shipped configuration (every file under config/), the scenario's
+    settings, and the content of every world's bag. Two runs with the same fingerprint must
+    give the same figures; ``sha256`` is one hash of it all."""
+    config_files = [p for p in (root / "config").rglob("*") if p.is_file()]
+    record = {
+        "git_commit": git.get("git_commit"),
+        "git_dirty": git.get("git_dirty"),
+        "config_sha256": _sha256_of_files(config_files, root),
+        "settings_sha256": hashlib.sha256(
+            json.dumps(dataclasses.asdict(config), sort_keys=True).encode()
+        ).hexdigest(),
+        "bags_sha256": {name: (w.get("collection") or {}).get("bag_sha256") for name, w in worlds.items()},
+    }
+    record["sha256"] = hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+    return record
+
+
 def _read_json(path: pathlib.Path) -> dict | None:
     try:
         return json.loads(path.read_text())
@@ -506,6 +555,24 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
         f"evaluation {list(cfg['eval_seeds'])} "
         "(no model trains on an evaluation world). Paper values in parentheses.\n"
     )
+    fp = summary.get("fingerprint") or {}
+    col = summary.get("collection") or {}
+    if fp:
+        lost = col.get("lost_messages")
+        r.append(
+            f"Fingerprint of the inputs `{(fp.get('sha256') or '')[:16]}` (code `{(fp.get('git_commit') or 'unknown')[:12]}`"
+            f"{', modified' if fp.get('git_dirty') else ''}, config `{fp.get('config_sha256', '')[:12]}`, "
+            f"settings `{fp.get('settings_sha256', '')[:12]}`, bags: "
+            + ", ".join(f"{n} `{(h or 'none')[:12]}`" for n, h in (fp.get("bags_sha256") or {}).items())
+            + "). "
+            + ("Nothing was lost: every message the simulators published is in their bags. " if lost == 0 else "")
+            + (f"**{lost} messages the simulators published are missing from their bags.** " if lost else "")
+            + (
+                "Every drive stayed in lockstep with its driver: the same fingerprint gives the same figures.\n"
+                if col.get("reproducible")
+                else "**Some drive ran without its driver for a while: this run does not repeat exactly.**\n"
+            )
+        )
     r.append("## Stages\n")
     r.append("| stage | status | wall s | note |\n| --- | --- | ---: | --- |")
     for name, st in summary["stages"].items():
@@ -620,12 +687,15 @@ def run_pipeline(config: PipelineConfig, results: pathlib.Path | None = None) ->
         print("\nssma scenario: interrupted", file=sys.stderr)
         stages.status["interrupted"] = {"status": "failed", "wall_s": 0.0, "reason": "interrupted"}
     ssl_world = worlds.get(f"ssl-{config.ssl_seed}") or {}
+    git = git_state(root)
     summary = {
         "sim": ssl_world.get("sim"),
         "seed": config.ssl_seed,
         "duration_s": config.duration,
-        **git_state(root),
+        **git,
         "config": dataclasses.asdict(config),
+        "fingerprint": fingerprint(root, config, worlds, git),
+        "collection": collection_summary(worlds),
         "worlds": worlds,
         **collect_results(run_dir),
         "stages": stages.status,

@@ -22,6 +22,7 @@ import threading
 import time
 from xml.etree import ElementTree
 
+from ssma_eval.bag_hash import BagHashError, bag_counts, combined_hash, hash_bag, lost_messages
 from ssma_eval.bag_summary import (
     SummaryError,
     read_stats,
@@ -40,8 +41,8 @@ class ScenarioConfig:
     duration: float = 300.0  #: s of sim time
     snapshots: bool = True
     camera: bool = True  #: False: no camera rendering (proprioception only, ~20x faster)
-    #: the sim's real-time factor when no snapshots are taken; 0: as fast as it runs. An
-    #: unthrottled camera-less sim (~150x) outruns the driver and rosbag: throttle it
+    #: the sim's real-time factor when no snapshots are taken; 0: as fast as it runs (in
+    #: lockstep the sim waits for the driver and records its own bag: nothing falls behind)
     real_time_factor: float = 0.0
     #: s of sim time of the rviz snapshots, for a run of reference_duration; other
     #: durations scale them
@@ -275,6 +276,29 @@ def _summarize_run(root: pathlib.Path, run_dir: pathlib.Path) -> tuple[dict | No
     return summary["sim"], None
 
 
+def collection_record(run_dir: pathlib.Path, sim_stats: dict | None) -> dict:
+    """What the bag holds against what the simulator published: ``lost_messages`` (per
+    topic in ``lost_by_topic``), the bag's content hash (``ssma bag-hash``) and whether the
+    run repeats exactly (the simulator stayed in lockstep with its driver throughout)."""
+    bag = run_dir / "collect.bag"
+    published = (sim_stats or {}).get("published")
+    record = {"lost_messages": None, "lost_by_topic": None, "bag_sha256": None, "reproducible": None}
+    if sim_stats is not None:
+        record["reproducible"] = bool((sim_stats.get("lockstep") or {}).get("reproducible", False))
+    if not bag.is_file():
+        return record
+    with _BAG_READ_LOCK:
+        try:
+            record["bag_sha256"] = combined_hash(hash_bag(bag))
+            if isinstance(published, dict):
+                lost = lost_messages(published, bag_counts(bag))
+                record["lost_by_topic"] = lost
+                record["lost_messages"] = sum(lost.values())
+        except BagHashError as error:
+            record["error"] = str(error)
+    return record
+
+
 def collect_run(
     config: ScenarioConfig,
     run_dir: pathlib.Path,
@@ -353,12 +377,14 @@ def collect_run(
     except SummaryError as stats_error:
         sim_stats, error = None, error or str(stats_error)
     snapshots = sorted(p.name for p in (run_dir / "snapshots").glob("*.png"))
+    collection = collection_record(run_dir, sim_stats)
     summary = {
         "sim": sim,
         "seed": config.seed,
         "duration_s": config.duration,
         **git_state(root),
         "sim_stats": sim_stats,
+        "collection": collection,
         "snapshots": snapshots,
         "run": {
             "started": started,
@@ -376,6 +402,10 @@ def collect_run(
         print(f"ssma collect: {run_dir.name}: the run took longer than {runner.timeout:.0f} s and was stopped")
     if sim_stats is None:
         print(f"ssma collect: {run_dir.name}: the simulator wrote no stats (did it crash? see roslaunch.log)")
+    if collection["lost_messages"]:
+        print(f"ssma collect: {run_dir.name}: {collection['lost_messages']} messages missing from the bag: {collection['lost_by_topic']}")
+    if collection["reproducible"] is False:
+        print(f"ssma collect: {run_dir.name}: the simulator ran without its driver for a while: this run will not repeat exactly")
     if interrupted:
         return 130, summary
     ok = sim is not None and not result.timed_out and result.returncode == 0
