@@ -43,6 +43,7 @@ grid:                           # /mobility/grid, /mobility/costmap and the save
 map_frame: map
 publish_rate: 1.0               # Hz of /mobility/grid, /mobility/costmap, /mobility/markers
 tf_timeout: 0.1                 # s to wait for a transform before an input is skipped
+acknowledge: false              # publish ~inputs_processed after every input (ssma map-eval's lockstep replay)
 sensor_frame: ""                # frame of the cloud's sensor origin ("": the cloud's own frame)
 map_path: ""                    # base name for ~save_map ("": $ROS_HOME/ssma_map)
 load_path: ""                   # .ot loaded at start ("": start empty); a corrupt file stops the node

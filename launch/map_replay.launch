@@ -6,14 +6,19 @@
      Each map_node takes config/map.yaml; `visual/` describes the BEV the probabilities are on
      (visual_node's ~map_geometry: default 128 x 128 at 0.05 m, 2.65 m ahead, ground 0.17 m
      below base_link). ~save_map writes <out_dir>/<name>.ot, .bt and <out_dir>/<name>_grid/.
-     With pause:=true the bag starts paused (its clock already runs, so the maps start) until
-     /play/pause_playback is called with data: false; `ssma map-eval` does that once the three
-     maps answer, and calls each ~save_map when the bag has ended. -->
+     player:=rosbag (the default) plays the bag with rosbag play (its clock) at `rate`; with
+     pause:=true it starts paused until /play/pause_playback is called with data: false.
+     player:=lockstep starts no player: `ssma map-eval` plays the bag itself, each input once
+     the map_nodes fed by it have acknowledged the one before (~acknowledge), so that the
+     maps are the same on every run (class evidence saturates: the order of the inputs
+     matters); it calls each ~save_map when the bag has ended. -->
 <launch>
   <arg name="bag"/>
   <arg name="out_dir" default="/tmp/ssma_map_replay"/>
   <arg name="rate" default="1.0"/>
   <arg name="pause" default="false"/>
+  <arg name="player" default="rosbag"/>
+  <arg name="lockstep" value="$(eval arg('player') == 'lockstep')"/>
   <arg name="visual_resolution" default="0.05"/>
   <arg name="visual_x_min" default="2.65"/>
   <arg name="visual_y_min" default="-3.2"/>
@@ -28,8 +33,10 @@
 
   <param name="use_sim_time" value="true"/>
 
-  <node if="$(arg pause)" pkg="rosbag" type="play" name="play" args="--clock --pause -r $(arg rate) $(arg bag)"/>
-  <node unless="$(arg pause)" pkg="rosbag" type="play" name="play" args="--clock -r $(arg rate) $(arg bag)"/>
+  <group if="$(eval arg('player') == 'rosbag')">
+    <node if="$(arg pause)" pkg="rosbag" type="play" name="play" args="--clock --pause -r $(arg rate) $(arg bag)"/>
+    <node unless="$(arg pause)" pkg="rosbag" type="play" name="play" args="--clock -r $(arg rate) $(arg bag)"/>
+  </group>
 
   <group ns="cnn">
     <node pkg="ssma_map" type="map_node" name="map">
@@ -37,6 +44,8 @@
       <param name="map_path" value="$(arg out_dir)/cnn"/>
       <param name="publish_rate" type="double" value="$(arg publish_rate)"/>
       <param name="markers/enabled" value="false"/>
+      <param name="acknowledge" value="$(arg lockstep)"/>
+      <param if="$(arg lockstep)" name="tf_timeout" type="double" value="2.0"/>
       <param name="visual/resolution" type="double" value="$(arg visual_resolution)"/>
       <param name="visual/x_min" type="double" value="$(arg visual_x_min)"/>
       <param name="visual/y_min" type="double" value="$(arg visual_y_min)"/>
@@ -51,6 +60,8 @@
       <param name="map_path" value="$(arg out_dir)/lstm"/>
       <param name="publish_rate" type="double" value="$(arg publish_rate)"/>
       <param name="markers/enabled" value="false"/>
+      <param name="acknowledge" value="$(arg lockstep)"/>
+      <param if="$(arg lockstep)" name="tf_timeout" type="double" value="2.0"/>
       <remap from="mobility/proprio" to="/mobility/proprio"/>
     </node>
   </group>
@@ -61,6 +72,8 @@
       <param name="map_path" value="$(arg out_dir)/combined"/>
       <param name="publish_rate" type="double" value="$(arg publish_rate)"/>
       <param name="markers/enabled" value="false"/>
+      <param name="acknowledge" value="$(arg lockstep)"/>
+      <param if="$(arg lockstep)" name="tf_timeout" type="double" value="2.0"/>
       <param name="visual/resolution" type="double" value="$(arg combined_visual_resolution)"/>
       <param name="visual/x_min" type="double" value="$(arg combined_visual_x_min)"/>
       <param name="visual/y_min" type="double" value="$(arg combined_visual_y_min)"/>

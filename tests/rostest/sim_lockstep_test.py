@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """rostest: sim_node's strict lockstep. The clock waits at 0 for the driver's ready message;
-at every control tick the sim holds until it has the command stamped with that tick, however
-slow the driver; when the driver's publisher goes away it runs on and the watchdog brakes."""
+a command stamped t acts at t + PERIOD, and the sim holds there until it has it, however slow
+the driver; when the driver's publisher goes away it runs on and the watchdog brakes."""
 
 import sys
 import threading
@@ -59,7 +59,7 @@ class SimLockstepTest(unittest.TestCase):
 
         # A slow driver: each tick's command 0.1 s of wall time after the odometry that
         # serves it (2 s of sim time at 0.5x real time). Before each command goes out, the
-        # sim must still be at or before that tick.
+        # sim must still be at or before the instant it acts at.
         served, ahead = 0, []
         next_tick = 1
         while served < 40:
@@ -79,7 +79,8 @@ class SimLockstepTest(unittest.TestCase):
             next_tick += 1
             served += 1
         rospy.loginfo("lockstep: sim time past each tick before its command: max %.3f s", max(ahead))
-        self.assertLessEqual(max(ahead), 1e-6, "the sim ran past a tick without its command")
+        self.assertLessEqual(max(ahead), PERIOD + 1e-6, "the sim ran past a command's instant without it")
+        self.assertGreaterEqual(max(ahead), PERIOD - 1e-6, "a slow driver should find the sim waiting")
 
         # The driver goes away: the sim runs on alone, and the watchdog brakes the vehicle.
         pub.unregister()

@@ -359,7 +359,7 @@ def test_replay_builds_the_three_maps(tmp_path):
         "from ssma_eval.map_replay import ReplayConfig, replay_maps\n"
         "out = pathlib.Path(sys.argv[1])\n"
         "geo = json.loads(sys.argv[2])\n"
-        f"saved, diag = replay_maps(out / 'estimates.bag', out, {start}, {end}, geo, ReplayConfig(play_rate=2.0))\n"
+        f"saved, diag = replay_maps(out / 'estimates.bag', out, {start}, {end}, geo, ReplayConfig())\n"
         "(out / 'replay.json').write_text(json.dumps({'saved': saved, 'diagnostics': diag}))\n"
     )
     env = dict(

@@ -73,7 +73,7 @@ def write_table3(run: pathlib.Path, out: pathlib.Path, extra: dict, path_xy=None
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from ssma_eval.estimates_bag import EstimatesConfig
 
-    est, rep = EstimatesConfig(), ReplayConfig()
+    est = EstimatesConfig()
     parser.add_argument(
         "run_dir", type=pathlib.Path, metavar="RUN", help="scenario run folder (collect.bag, ground_truth/)"
     )
@@ -96,13 +96,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"camera frames segmented per second of the run (default {est.visual_rate:g})",
     )
     parser.add_argument(
-        "--play-rate",
-        type=float,
-        default=rep.play_rate,
-        metavar="X",
-        help=f"replay speed, bag seconds per wall second (default {rep.play_rate:g})",
-    )
-    parser.add_argument(
         "--reuse-estimates",
         action="store_true",
         help="replay an existing DIR/estimates.bag (same checkpoints) instead of writing it again",
@@ -118,8 +111,8 @@ def _check_inputs(args: argparse.Namespace) -> None:
     for flag, path in (("--lstm", args.lstm), ("--cnn", args.cnn), ("--combined-cnn", args.combined_cnn)):
         if not path.is_file():
             raise MapEvalError(f"{flag} {path}: no such checkpoint file")
-    if args.threads < 1 or not (args.visual_rate > 0) or not (args.play_rate > 0):
-        raise MapEvalError("--threads, --visual-rate and --play-rate must be > 0")
+    if args.threads < 1 or not (args.visual_rate > 0):
+        raise MapEvalError("--threads and --visual-rate must be > 0")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -142,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
             info_path.write_text(json.dumps(info) + "\n")
         t1 = time.monotonic()
         saved, diagnostics = replay_maps(
-            bag, out, info["start"], info["end"], info["geometry"], ReplayConfig(play_rate=args.play_rate)
+            bag, out, info["start"], info["end"], info["geometry"], ReplayConfig()
         )
         t2 = time.monotonic()
         accounting = input_accounting(diagnostics, info["counts"])
@@ -155,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
             "run": str(args.run_dir.resolve()),
             "checkpoints": {"lstm": str(args.lstm), "cnn": str(args.cnn), "combined_cnn": str(args.combined_cnn)},
             "visual_rate_hz": info["visual_rate"],
-            "play_rate": args.play_rate,
+            "replay": "lockstep",
             "input_counts": accounting,
             "trees": tree_stats(diagnostics),
             "saved": saved,

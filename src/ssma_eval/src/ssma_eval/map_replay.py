@@ -1,8 +1,12 @@
 """The map replay of ``ssma map-eval``: ``launch/map_replay.launch`` on a ROS master of its own
-(``rosbag play --clock`` of an estimates bag into the cnn, lstm and combined map_nodes),
-driven by a rospy node in this process: the bag is unpaused once the maps are up, the maps
-are saved when it has ended, and their input counts and tree sizes are read from
-/diagnostics.
+(the cnn, lstm and combined map_nodes), driven by a rospy node in this process that plays the
+estimates bag into them in lockstep: each estimate goes out once the transforms after its
+stamp are out, and the next only when every map_node fed by it has acknowledged it
+(``~inputs_processed``). A map's class evidence saturates, so the order in which a map_node
+takes its inputs changes the map; played in lockstep, the order is the bag's on any load, and
+Table 3 is the same on every run. (``player:=rosbag`` in the launch file is ``rosbag play``,
+for a user watching the maps grow.) The maps are saved when the bag has ended, and their
+input counts and tree sizes are read from /diagnostics.
 """
 
 from __future__ import annotations
@@ -38,24 +42,26 @@ MAP_INPUTS = {
 
 @dataclasses.dataclass(frozen=True)
 class ReplayConfig:
-    #: bag time per wall second of the replay. The three map_nodes then take about 0.6 of a
-    #: core; the accounting below reports any input a map_node dropped or skipped.
-    play_rate: float = 10.0
+    #: s of bag time of transforms sent ahead of an estimate (the newest /tf after its stamp
+    #: must be in the map_node's buffer for the lookup at the stamp)
+    tf_lead: float = 0.1
+    #: s of wall time a map_node may take to acknowledge one input before the replay fails
+    ack_timeout: float = 60.0
     startup_timeout: float = 60.0  #: s for roslaunch and the map_nodes to come up
     flush_timeout: float = 30.0  #: s for the map_nodes to work off their queues after the bag
     shutdown_grace: float = 10.0  #: s between SIGINT and SIGKILL of roslaunch
 
 
 class _Replay:
-    """A rospy node in this process that drives map_replay.launch: unpauses the bag once the
-    maps are up, waits for its end, lets the maps finish and saves them."""
+    """A rospy node in this process that drives map_replay.launch: plays the bag into the
+    maps in lockstep once they are up, lets them finish and saves them."""
 
     def __init__(self, env: dict[str, str]):
         self.env = env
         self.diagnostics: dict[str, dict] = {}  # node name -> (stamp, values) of its latest status
         self.sim_time = 0.0
 
-    def start(self, runner: LaunchRunner, timeout: float) -> None:
+    def start(self, runner: LaunchRunner, timeout: float, start_time: float) -> None:
         import rosgraph
         import rospy
         from diagnostic_msgs.msg import DiagnosticArray
@@ -67,9 +73,16 @@ class _Replay:
         rospy.init_node("ssma_map_eval", anonymous=True, disable_signals=True, disable_rosout=True)
         rospy.Subscriber("/diagnostics", DiagnosticArray, self._on_diagnostics, queue_size=50)
         rospy.Subscriber("/clock", Clock, self._on_clock, queue_size=1)
-        services = [f"/{name}/map/save_map" for name in MAPS] + ["/play/pause_playback"]
-        for service in services:
-            self._wait(lambda s=service: self._service_up(s), runner, timeout, f"service {service}")
+        # The map_nodes start on the first /clock: this node is the replay's clock.
+        self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=100, tcp_nodelay=True)
+        first = Clock(clock=rospy.Time.from_sec(max(start_time, 1e-3)))
+
+        def up(service: str) -> bool:
+            self.clock_pub.publish(first)
+            return self._service_up(service)
+
+        for service in [f"/{name}/map/save_map" for name in MAPS]:
+            self._wait(lambda s=service: up(s), runner, timeout, f"service {service}")
 
     @staticmethod
     def _master_up(rosgraph) -> bool:
@@ -108,31 +121,114 @@ class _Replay:
     def _on_clock(self, msg) -> None:
         self.sim_time = msg.clock.to_sec()
 
-    def play(self, start: float, end: float, runner: LaunchRunner, timeout: float) -> None:
-        """Unpauses the bag and waits until rosbag play has ended."""
-        import rosgraph
-        import rospy
-        from std_srvs.srv import SetBool
+    def play(self, bag_path: pathlib.Path, start: float, end: float, runner: LaunchRunner, config: ReplayConfig) -> None:
+        """Plays the bag into the map_nodes in lockstep (see the module's docstring)."""
+        import collections
+        import threading
 
-        rospy.ServiceProxy("/play/pause_playback", SetBool)(False)
-        master = rosgraph.Master("/ssma_map_eval")
-        deadline = time.monotonic() + timeout
-        next_line = 0.1
-        while True:
-            try:
-                master.lookupNode("/play")
-            except rosgraph.MasterException:
-                break  # rosbag play has ended
-            if not runner.running():
-                raise MapEvalError(f"roslaunch ended during the replay (exit {runner.result().returncode})")
+        import rosbag
+        import rospy
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import UInt64
+        from tf2_msgs.msg import TFMessage
+
+        consumers = collections.defaultdict(list)  # topic -> the maps fed by it
+        for name, inputs in MAP_INPUTS.items():
+            for topic in inputs.values():
+                consumers[topic].append(name)
+        acks = {name: 0 for name in MAPS}
+        sent = {name: 0 for name in MAPS}
+        lock = threading.Condition()
+
+        def on_ack(msg, name):
+            with lock:
+                acks[name] = max(acks[name], int(msg.data))
+                lock.notify_all()
+
+        ack_subs = [
+            rospy.Subscriber(
+                f"/{name}/map/inputs_processed", UInt64, on_ack, callback_args=name, queue_size=1000, tcp_nodelay=True
+            )
+            for name in MAPS
+        ]
+        clock_pub = self.clock_pub
+        tf_pub = rospy.Publisher("/tf", TFMessage, queue_size=1000, tcp_nodelay=True)
+        static_pub = rospy.Publisher("/tf_static", TFMessage, queue_size=10, latch=True)
+        publishers = {}
+        clock = [max(start, 1e-3)]
+
+        def tick(t: float) -> None:
+            if t > clock[0]:
+                clock[0] = t
+                clock_pub.publish(Clock(clock=rospy.Time.from_sec(t)))
+
+        def connected(pub, n: int, what: str) -> None:
+            deadline = time.monotonic() + config.startup_timeout
+            while pub.get_num_connections() < n:
+                if not runner.running():
+                    raise MapEvalError(f"roslaunch ended before {what} connected")
+                if time.monotonic() > deadline:
+                    raise MapEvalError(f"{what}: {pub.get_num_connections()} of {n} subscribers after {config.startup_timeout:.0f} s")
+                time.sleep(0.02)
+
+        def send(topic: str, msg, stamp: float) -> None:
+            pub = publishers.get(topic)
+            if pub is None:
+                pub = publishers[topic] = rospy.Publisher(topic, type(msg), queue_size=100, tcp_nodelay=True)
+                connected(pub, len(consumers[topic]), topic)
+            tick(stamp)
+            with lock:
+                for name in consumers[topic]:
+                    sent[name] += 1
+            pub.publish(msg)
+            # A map_node waiting for a transform sleeps in sim time: move the clock on by a
+            # millisecond now and then until it has taken the input (its lookup is at the
+            # input's stamp, so the clock does not change what it finds).
+            deadline = time.monotonic() + config.ack_timeout
+            with lock:
+                while any(acks[n] < sent[n] for n in consumers[topic]):
+                    if not lock.wait(timeout=0.02):
+                        if time.monotonic() > deadline:
+                            late = [n for n in consumers[topic] if acks[n] < sent[n]]
+                            raise MapEvalError(f"{', '.join(late)} map: no acknowledgement of {topic} at {stamp:.3f} s")
+                        tick(clock[0] + 0.001)
+
+        # Nothing may go out before every map_node hears it: a transform or an acknowledgement
+        # lost at the start would change the maps or stall the replay.
+        connected(clock_pub, len(MAPS), "/clock")
+        connected(tf_pub, len(MAPS), "/tf")
+        deadline = time.monotonic() + config.startup_timeout
+        while not all(sub.get_num_connections() > 0 for sub in ack_subs):
             if time.monotonic() > deadline:
-                raise MapEvalError(f"the replay took longer than {timeout:.0f} s")
-            done = (self.sim_time - start) / max(end - start, 1e-9)
-            if done >= next_line:
-                log(f"replay: {self.sim_time - start:.0f}/{end - start:.0f} s of bag time")
-                while next_line <= done:
-                    next_line += 0.1
-            time.sleep(0.25)
+                raise MapEvalError("a map_node's ~inputs_processed did not connect (is ~acknowledge set?)")
+            time.sleep(0.02)
+        tick(start)
+        pending = collections.deque()  # estimates waiting for the transforms after their stamp
+        next_line, count = 0.1, 0
+        with rosbag.Bag(str(bag_path), "r") as bag:
+            for topic, msg, t in bag.read_messages():
+                now = t.to_sec()
+                while pending and pending[0][0] + config.tf_lead <= now:
+                    stamp, ptopic, pmsg = pending.popleft()
+                    send(ptopic, pmsg, stamp)
+                count += 1
+                if topic == "/tf_static":
+                    static_pub.publish(msg)
+                elif topic == "/tf":
+                    tick(now)
+                    tf_pub.publish(msg)
+                elif topic in consumers:
+                    pending.append((msg.header.stamp.to_sec(), topic, msg))
+                done = (now - start) / max(end - start, 1e-9)
+                if done >= next_line:
+                    log(f"replay: {now - start:.0f}/{end - start:.0f} s of bag time")
+                    while next_line <= done:
+                        next_line += 0.1
+                if not runner.running():
+                    raise MapEvalError(f"roslaunch ended during the replay (exit {runner.result().returncode})")
+        while pending:
+            stamp, ptopic, pmsg = pending.popleft()
+            send(ptopic, pmsg, stamp)
 
     def finish(self, end: float, timeout: float) -> None:
         """Runs the clock on past the bag's end until every map_node has published its input
@@ -141,8 +237,8 @@ class _Replay:
         import rospy
         from rosgraph_msgs.msg import Clock
 
-        pub = rospy.Publisher("/clock", Clock, queue_size=10)
-        t, deadline = end, time.monotonic() + timeout
+        pub = self.clock_pub
+        t, deadline = max(end, self.sim_time), time.monotonic() + timeout
         nodes = [f"/{name}/map" for name in MAPS]
         while not all(self.diagnostics.get(n, {}).get("stamp", 0.0) > end + 1.0 for n in nodes):
             if time.monotonic() > deadline:
@@ -220,7 +316,7 @@ def tree_stats(diagnostics: dict[str, dict]) -> dict:
 
 
 def launch_command(
-    launch: pathlib.Path, port: int, bag: pathlib.Path, maps_dir: pathlib.Path, geometry: dict[str, dict], rate: float
+    launch: pathlib.Path, port: int, bag: pathlib.Path, maps_dir: pathlib.Path, geometry: dict[str, dict]
 ) -> list[str]:
     cmd = [
         "roslaunch",
@@ -229,8 +325,7 @@ def launch_command(
         str(launch),
         f"bag:={bag}",
         f"out_dir:={maps_dir}",
-        f"rate:={rate!r}",
-        "pause:=true",
+        "player:=lockstep",
     ]
     for name, prefix in (("cnn", ""), ("combined", "combined_")):
         for key, value in geometry[name].items():
@@ -250,9 +345,10 @@ def replay_maps(
     port = free_port()
     env = ros_environment(port, out)
     launch = repo_root() / "launch" / "map_replay.launch"
-    play_timeout = (end - start) / config.play_rate * 3.0 + 60.0
+    # ~2 ms a message in lockstep; the limit is for a replay that stalls on a slow machine
+    play_timeout = (end - start) * 2.0 + 300.0
     runner = LaunchRunner(
-        launch_command(launch, port, bag, maps_dir, geometry, config.play_rate),
+        launch_command(launch, port, bag, maps_dir, geometry),
         env,
         out / "map_replay.log",
         config.startup_timeout + play_timeout + config.flush_timeout + 120.0,
@@ -262,8 +358,8 @@ def replay_maps(
     replay = _Replay(env)
     runner.start()
     try:
-        replay.start(runner, config.startup_timeout)
-        replay.play(start, end, runner, play_timeout)
+        replay.start(runner, config.startup_timeout, start)
+        replay.play(bag, start, end, runner, config)
         replay.finish(end, config.flush_timeout)
         saved = replay.save()
     finally:

@@ -1,5 +1,7 @@
 #include "map_ros.h"
 
+#include <std_msgs/UInt64.h>
+
 #include <nav_msgs/OccupancyGrid.h>
 #include <tf2_eigen/tf2_eigen.h>
 #include <visualization_msgs/MarkerArray.h>
@@ -55,6 +57,7 @@ MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_bu
   cost_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/costmap", 1, true);
   marker_pub_ = nh.advertise<visualization_msgs::MarkerArray>("mobility/markers", 1, true);
   diag_pub_ = nh.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
+  if (cfg_.acknowledge) ack_pub_ = pnh.advertise<std_msgs::UInt64>("inputs_processed", 100);
   proprio_sub_ = nh.subscribe("mobility/proprio", 50, &MapNode::onProprio, this);
   visual_sub_ = nh.subscribe("mobility/visual_probs", 5, &MapNode::onVisual, this);
   cloud_sub_ = nh.subscribe("vo/points", 5, &MapNode::onCloud, this);
@@ -86,7 +89,16 @@ bool MapNode::lookup(const std::string& frame, const ros::Time& stamp, Eigen::Is
   }
 }
 
+MapNode::Acknowledge::~Acknowledge() {
+  ++node->processed_;
+  if (!node->cfg_.acknowledge) return;
+  std_msgs::UInt64 m;
+  m.data = node->processed_;
+  node->ack_pub_.publish(m);
+}
+
 void MapNode::onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg) {
+  const Acknowledge ack{this};
   ++proprio_.received;
   if (msg->header.frame_id.empty()) {
     ++proprio_.malformed;
@@ -105,6 +117,7 @@ void MapNode::onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg) {
 }
 
 void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
+  const Acknowledge ack{this};
   ++visual_.received;
   const size_t row_bytes = static_cast<size_t>(msg->width) * 3 * sizeof(float);
   if (msg->encoding != "32FC3" || msg->is_bigendian || msg->header.frame_id.empty() || msg->step < row_bytes ||
@@ -136,6 +149,7 @@ void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
 }
 
 void MapNode::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg) {
+  const Acknowledge ack{this};
   ++cloud_.received;
   int offset[3] = {-1, -1, -1};
   for (const auto& f : msg->fields) {

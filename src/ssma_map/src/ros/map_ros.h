@@ -14,6 +14,7 @@
 //   mobility/costmap       nav_msgs/OccupancyGrid: 0-100, -1 unexplored
 //   mobility/markers       visualization_msgs/MarkerArray: CUBE_LISTs red low, yellow medium, green high
 //   /diagnostics           counts of inputs used and skipped (no transform, malformed)
+//   ~inputs_processed      std_msgs/UInt64 after every input, with ~acknowledge (for a lockstep player)
 // Services: ~save_map, ~clear_map (std_srvs/Trigger).
 #pragma once
 
@@ -67,7 +68,13 @@ class MapNode {
   tf2_ros::Buffer tf_buffer_;
   tf2_ros::TransformListener tf_listener_;
   ros::Subscriber proprio_sub_, visual_sub_, cloud_sub_;
-  ros::Publisher grid_pub_, cost_pub_, marker_pub_, diag_pub_;
+  ros::Publisher grid_pub_, cost_pub_, marker_pub_, diag_pub_, ack_pub_;
+  uint64_t processed_ = 0;  //!< inputs handled (used or skipped), for ~inputs_processed
+  /// Publishes ~inputs_processed when it goes out of scope (every return of a callback).
+  struct Acknowledge {
+    MapNode* node;
+    ~Acknowledge();
+  };
   ros::ServiceServer save_srv_, clear_srv_;
   ros::Timer publish_timer_, diag_timer_;
   InputCount proprio_, visual_, cloud_;

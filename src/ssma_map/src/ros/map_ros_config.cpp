@@ -6,7 +6,7 @@ namespace ssma_map {
 
 const std::set<std::string>& nodeConfigKeys() {
   static const std::set<std::string> keys = {"map_frame", "publish_rate", "tf_timeout", "sensor_frame",
-                                             "map_path",  "load_path",    "visual",     "markers"};
+                                             "map_path",  "load_path",    "visual",     "markers", "acknowledge"};
   return keys;
 }
 
@@ -19,6 +19,7 @@ NodeConfig loadNodeConfig(const YAML::Node& root) {
   top.string("sensor_frame", &c.sensor_frame);
   top.string("map_path", &c.map_path);
   top.string("load_path", &c.load_path);
+  top.boolean("acknowledge", &c.acknowledge);
   YamlReader v(top.child("visual"), "visual");
   v.number("resolution", &c.visual_resolution, 1e-3, 10.0);
   v.number("x_min", &c.visual_x_min, -1000.0, 1000.0);

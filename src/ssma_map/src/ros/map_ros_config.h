@@ -17,6 +17,10 @@ struct NodeConfig {
   std::string sensor_frame;       //!< frame whose origin is the rays' origin ("": the cloud's frame)
   std::string map_path;           //!< base name of ~save_map files ("": $ROS_HOME/ssma_map)
   std::string load_path;          //!< .ot file loaded at start ("": none)
+  /// Publish ~inputs_processed (std_msgs/UInt64: inputs handled so far, used or skipped)
+  /// after every input, so that a player in lockstep (ssma map-eval) sends the next one only
+  /// once this one is in the map: the map then does not depend on the machine's timing.
+  bool acknowledge = false;
   // Geometry of the visual input (sensor_msgs/Image 32FC3), see BevGrid.
   double visual_resolution = 0.05;  //!< m per pixel
   double visual_x_min = 2.0;        //!< m, near edge in the BEV frame

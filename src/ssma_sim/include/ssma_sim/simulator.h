@@ -22,11 +22,12 @@ struct SimConfig {
   double real_time_factor = 0.0;       //!< 0 as fast as possible, k: k times real time
   bool publish_ground_truth_tf = true;  //!< publish odom->base_link from ground truth
   double stop_after = 0.0;             //!< s of sim time, then stop (0 never)
-  /// Strict lockstep with a driver, s of sim time of its control period (0: off). At every
-  /// multiple of it the node, once that instant's sensors are published, holds the sim until
-  /// it has the driver's DriveCommand stamped with that instant; commands act from their
-  /// stamp. The same seed and config then give the same run on any load. A whole number of
-  /// physics steps. Engages with the driver's first command (its ready message, stamp 0).
+  /// Strict lockstep with a driver, s of sim time of its control period (0: off). A command
+  /// stamped t (computed from the sensors of t) acts at t + lockstep, one period of actuation
+  /// delay, and at every multiple of the period the node holds the sim until it has the
+  /// command that acts then: the driver computes while the sim simulates, and the same seed
+  /// and config give the same run on any load. A whole number of physics steps. Engages
+  /// with the driver's ready message (a command stamped 0, the one acting at the first tick).
   double lockstep = 0.0;
   /// s of wall time a tick waits for a connected but silent driver before the sim runs on
   /// without it (counted; such a run does not repeat exactly). A driver whose publisher

@@ -4,6 +4,7 @@
 #include <nav_msgs/OccupancyGrid.h>
 #include <nav_msgs/Odometry.h>
 #include <rosgraph_msgs/Clock.h>
+#include <ros/callback_queue.h>
 #include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/Image.h>
 #include <sensor_msgs/Imu.h>
@@ -152,10 +153,8 @@ void SimNode::waitForDriverReady() {
   // what it needs), or lockstep_start_timeout s of wall time have passed.
   const SimConfig& sc = sim_->config().sim;
   const auto give_up = std::chrono::steady_clock::now() + std::chrono::duration<double>(sc.lockstep_start_timeout);
-  while (ros::ok() && !driver_engaged_ && std::chrono::steady_clock::now() < give_up) {
-    ros::spinOnce();
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
-  }
+  while (ros::ok() && !driver_engaged_ && std::chrono::steady_clock::now() < give_up)
+    ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.01));
   started_with_driver_ = driver_engaged_;
   if (!driver_engaged_)
     ROS_WARN("sim: lockstep: no driver ready after %.0f s of wall time: starting without one (this run will not "
@@ -164,7 +163,8 @@ void SimNode::waitForDriverReady() {
 }
 
 void SimNode::applyDueCommands() {
-  const double now_s = sim_->time() + 1e-9;
+  // In lockstep a command acts one period after its stamp (see waitForDriver).
+  const double now_s = sim_->time() - sim_->config().sim.lockstep + 1e-9;
   while (!pending_commands_.empty() && pending_commands_.front().first <= now_s) {
     sim_->command(pending_commands_.front().second);
     pending_commands_.pop_front();
@@ -173,13 +173,14 @@ void SimNode::applyDueCommands() {
 
 void SimNode::waitForDriver() {
   // Strict lockstep: at each control tick the sim holds until it has the driver's command
-  // stamped with this instant, however long the driver takes, so that a loaded machine
-  // changes how long a run takes but not what happens in it. It stops waiting only when
-  // the driver is gone (its publisher disconnected: the watchdog then brakes the vehicle)
-  // or silent for lockstep_timeout s of wall time; both are counted, and such a run does
-  // not repeat exactly.
+  // that acts now, the one stamped a period ago, however long the driver takes, so that a
+  // loaded machine changes how long a run takes but not what happens in it (the period of
+  // actuation delay lets the driver compute while the sim simulates). It stops waiting
+  // only when the driver is gone (its publisher disconnected: the watchdog then brakes the
+  // vehicle) or silent for lockstep_timeout s of wall time; both are counted, and such a
+  // run does not repeat exactly.
   if (!driver_engaged_) return;
-  const double tick = sim_->time() - 1e-9;
+  const double tick = sim_->time() - sim_->config().sim.lockstep - 1e-9;
   if (last_command_stamp_ >= tick) return;
   ++lockstep_waits_;
   const auto give_up = std::chrono::steady_clock::now() +
@@ -199,8 +200,7 @@ void SimNode::waitForDriver() {
                sim_->time(), sim_->config().sim.lockstep_timeout);
       return;
     }
-    std::this_thread::sleep_for(std::chrono::microseconds(100));
-    ros::spinOnce();
+    ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.01));
     applyDueCommands();
   }
 }
@@ -499,14 +499,18 @@ void SimNode::onDriveCommand(const ssma_msgs::DriveCommand::ConstPtr& msg) {
   }
   // A driver engages lockstep with its first command: the ready message (stamped 0) or,
   // after a restart, whatever it sends first.
-  if (lockstep_steps_ > 0) driver_engaged_ = true;
   const double stamp = msg->header.stamp.toSec();
-  if (msg->header.stamp.isZero() || lockstep_steps_ == 0 || stamp <= sim_->time() + 1e-9) {
+  if (lockstep_steps_ == 0 || msg->header.stamp.isZero()) {
     sim_->command(c);
   } else {
-    pending_commands_.emplace_back(stamp, c);  // ahead of the sim: it acts at its stamp
+    pending_commands_.emplace_back(stamp, c);  // it acts one period after its stamp
+    applyDueCommands();
   }
-  if (!msg->header.stamp.isZero()) last_command_stamp_ = std::max(last_command_stamp_, stamp);
+  if (lockstep_steps_ > 0 && (driver_engaged_ || msg->header.stamp.isZero())) {
+    // The ready message stands for the command of tick 0: the first tick waits for nothing else.
+    driver_engaged_ = true;
+    last_command_stamp_ = std::max(last_command_stamp_, stamp);
+  }
 }
 
 void SimNode::onTwist(const geometry_msgs::Twist::ConstPtr& msg) {
