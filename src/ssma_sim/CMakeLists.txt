@@ -37,6 +37,12 @@ target_include_directories(sim_node PRIVATE src/ros ${catkin_INCLUDE_DIRS})
 target_link_libraries(sim_node ssma_sim_core ${catkin_LIBRARIES})
 add_dependencies(sim_node ${catkin_EXPORTED_TARGETS})
 
+# Loopback-only sockets for every process of the workspace (scripts/env.sh preloads it).
+add_library(ssma_bind_loopback SHARED src/tools/bind_loopback.c)
+set_target_properties(ssma_bind_loopback PROPERTIES LINKER_LANGUAGE C
+  LIBRARY_OUTPUT_DIRECTORY ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_LIB_DESTINATION})
+target_link_libraries(ssma_bind_loopback ${CMAKE_DL_LIBS})
+
 add_executable(sim_bench src/tools/sim_bench.cpp)
 target_link_libraries(sim_bench ssma_sim_core)
 add_executable(render_bench src/tools/render_bench.cpp)

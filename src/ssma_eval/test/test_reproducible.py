@@ -82,11 +82,11 @@ def test_a_world_collected_alone_and_under_load_gives_the_same_bag(tmp_path):
     b = hash_bag(tmp_path / "loaded" / "collect.bag")
     assert differences(a, b) == []
     assert alone["collection"]["bag_sha256"] == loaded["collection"]["bag_sha256"]
-    # Every topic the simulator publishes is in it, the driver's commands too: one a tick
-    # and the ready message.
+    # Every topic the simulator publishes is in it, the driver's commands too: the ready
+    # message and one a tick, each written when it acts (a period after its stamp).
     published = alone["sim_stats"]["published"]
     assert {"/camera/image_raw", "/imu/data", "/vehicle/state", "/ground_truth/odom", "/tf", "/cmd_drive"} <= set(a)
-    assert a["/cmd_drive"].count == published["/cmd_drive"] == int(round(DURATION / 0.05)) + 1
+    assert a["/cmd_drive"].count == published["/cmd_drive"] == int(round(DURATION / 0.05))
     assert a["/imu/data"].count == published["/imu/data"]
 
 

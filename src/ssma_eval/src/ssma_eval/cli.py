@@ -30,6 +30,7 @@ COMMANDS = (
     Command("bev-dataset", "ssma_learning.ros.bev_command", "bird's-eye-view images and masks from runs"),
     Command("map-eval", "ssma_eval.map_eval", "Table 3: CNN, LSTM and combined maps of a run against its ground truth"),
     Command("train-ssl", "ssma_learning.ros.ssl_command", "self-supervised BEV head from LSTM labels of a drive"),
+    Command("soak", "ssma_eval.soak", "hours of the online stack: memory, rates, restarts, loadable saves"),
     Command("score-lstm", "ssma_learning.ros.lstm_score_command", "LSTM estimates of drives against ground truth"),
 )
 

@@ -163,10 +163,13 @@ void SimNode::waitForDriverReady() {
 }
 
 void SimNode::applyDueCommands() {
-  // In lockstep a command acts one period after its stamp (see waitForDriver).
-  const double now_s = sim_->time() - sim_->config().sim.lockstep + 1e-9;
-  while (!pending_commands_.empty() && pending_commands_.front().first <= now_s) {
-    sim_->command(pending_commands_.front().second);
+  // In lockstep a command acts one period after its stamp (see waitForDriver). It goes into
+  // the bag when it acts: whether a command still on its way when the run stops arrived in
+  // time is the machine's timing, not the run's.
+  const double now_s = sim_->time() + 1e-9;
+  while (!pending_commands_.empty() && pending_commands_.front().acts_at <= now_s) {
+    sim_->command(pending_commands_.front().command);
+    record(drive_sub_.getTopic(), pending_commands_.front().message);
     pending_commands_.pop_front();
   }
 }
@@ -490,8 +493,8 @@ void SimNode::onDriveCommand(const ssma_msgs::DriveCommand::ConstPtr& msg) {
   c.accelerator = msg->accelerator;
   c.direction = msg->direction;
   c.brake = msg->brake;
-  record(drive_sub_.getTopic(), *msg);
   if (!c.valid()) {
+    record(drive_sub_.getTopic(), *msg);
     ++rejected_commands_;
     ROS_WARN_THROTTLE(5.0, "sim: dropped an invalid DriveCommand (NaN/inf or out of range); %lu so far",
                       static_cast<unsigned long>(rejected_commands_));
@@ -502,8 +505,9 @@ void SimNode::onDriveCommand(const ssma_msgs::DriveCommand::ConstPtr& msg) {
   const double stamp = msg->header.stamp.toSec();
   if (lockstep_steps_ == 0 || msg->header.stamp.isZero()) {
     sim_->command(c);
+    record(drive_sub_.getTopic(), *msg);
   } else {
-    pending_commands_.emplace_back(stamp, c);  // it acts one period after its stamp
+    pending_commands_.push_back({stamp + sim_->config().sim.lockstep, c, *msg});  // it acts a period on
     applyDueCommands();
   }
   if (lockstep_steps_ > 0 && (driver_engaged_ || msg->header.stamp.isZero())) {

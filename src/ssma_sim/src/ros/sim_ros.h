@@ -82,7 +82,12 @@ class SimNode {
   bool driver_engaged_ = false;
   bool started_with_driver_ = false;
   double last_command_stamp_ = -1.0;
-  std::deque<std::pair<double, DriveCommand>> pending_commands_;
+  struct PendingCommand {
+    double acts_at;                    //!< s of sim time
+    DriveCommand command;
+    ssma_msgs::DriveCommand message;  //!< written to the bag when it acts
+  };
+  std::deque<PendingCommand> pending_commands_;
   uint64_t lockstep_waits_ = 0;     //!< control ticks that had to wait for their command
   uint64_t lockstep_timeouts_ = 0;  //!< waits given up after lockstep_timeout s of wall time
   uint64_t driver_losses_ = 0;      //!< times the driver's cmd_drive publisher went away

@@ -1,0 +1,39 @@
+"""The soak test's verdict: memory growth after settling, restarts, topic rates, saves."""
+
+from ssma_eval.soak import NODES, TOPICS, SoakConfig, evaluate, table
+
+
+def _samples(growth: dict[str, float], restart: str | None = None) -> list[dict]:
+    out = []
+    for k, t in enumerate(range(60, 7260, 60)):
+        nodes = {}
+        for name in NODES:
+            base = 100_000 if t < 600 else 200_000  # the first 10 minutes do not count
+            rss = base * (1 + growth.get(name, 0.0) * max(0, t - 600) / 6600)
+            pid = 1000 + NODES.index(name) + (1 if restart == name and k > 50 else 0)
+            nodes[name] = (pid, int(rss))
+        out.append({"t": float(t), "nodes": nodes})
+    return out
+
+
+def test_a_steady_stack_passes_and_each_fault_fails_it():
+    cfg = SoakConfig()
+    rates = dict(TOPICS)
+    saves = [{"ok": True}] * 12
+    good = evaluate(_samples({"/ssl": 0.05}), rates, saves, cfg)
+    assert good["ok"], good
+    assert abs(good["nodes"]["/ssl"]["growth"] - 0.05) < 0.002
+    assert good["nodes"]["/sim"]["rss_mb_settled"] == round(200_000 / 1024, 1)
+    assert "PASSED" in table(good, 7200.0, 3600.0)
+
+    leak = evaluate(_samples({"/map": 0.12}), rates, saves, cfg)
+    assert not leak["ok"] and not leak["nodes"]["/map"]["ok"]
+    restarted = evaluate(_samples({}, restart="/driver"), rates, saves, cfg)
+    assert restarted["nodes"]["/driver"]["restarts"] == 1 and not restarted["ok"]
+    slow = evaluate(_samples({}), dict(rates, **{"/mobility/visual_probs": 9.4}), saves, cfg)
+    assert not slow["topics"]["/mobility/visual_probs"]["ok"] and slow["topics"]["/imu/data"]["ok"]
+    within = evaluate(_samples({}), dict(rates, **{"/mobility/visual_probs": 9.6}), saves, cfg)
+    assert within["ok"]
+    broken_save = evaluate(_samples({}), rates, saves[:-1] + [{"ok": False}], cfg)
+    assert not broken_save["ok"] and broken_save["saves"] == {"done": 12, "loadable": 11, "ok": False}
+    assert "FAILED" in table(broken_save, 7200.0, 3600.0)
