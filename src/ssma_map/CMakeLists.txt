@@ -17,6 +17,7 @@ catkin_package(INCLUDE_DIRS include LIBRARIES ssma_map_core)
 
 # ROS-free core: MobilityOcTree, point-cloud insertion, fusion, 2D products, config.
 add_library(ssma_map_core
+  src/atomic_file.cpp
   src/mobility_octree.cpp
   src/morton.cpp
   src/point_cloud_integrator.cpp
@@ -37,7 +38,7 @@ target_link_libraries(map_bench ssma_map_core)
 
 if(CATKIN_ENABLE_TESTING)
   catkin_add_gtest(test_ssma_map_core test/test_mobility_octree.cpp test/test_mobility_map.cpp
-    test/test_point_cloud.cpp test/test_config.cpp)
+    test/test_point_cloud.cpp test/test_config.cpp test/test_map_file_kill.cpp)
   target_link_libraries(test_ssma_map_core ssma_map_core gtest_main)
   target_compile_definitions(test_ssma_map_core PRIVATE SSMA_CONFIG_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../config")
 endif()

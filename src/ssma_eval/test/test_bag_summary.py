@@ -3,6 +3,8 @@
 import json
 import math
 import pathlib
+import random
+import struct
 import sys
 
 import pytest
@@ -163,6 +165,34 @@ def test_corrupt_bag_names_the_path(tmp_path, capsys):
         summarize_bag(bad, VEHICLE_YAML)
     assert cli.main(["summary", str(bad), "--vehicle-config", str(VEHICLE_YAML)]) == 1
     assert str(bad) in capsys.readouterr().err
+
+
+def test_damaged_bags_are_refused_with_path_and_reason(run_bag, tmp_path, capsys):
+    data = run_bag.read_bytes()
+    # The first chunk follows the magic (13 bytes) and the bag header record.
+    (header_len,) = struct.unpack_from("<I", data, 13)
+    (padding_len,) = struct.unpack_from("<I", data, 17 + header_len)
+    first_chunk = 21 + header_len + padding_len
+    bad = {
+        "empty.bag": (b"", "the file is empty"),
+        "noise.bag": (random.Random(16).randbytes(50_000), "not a ROS bag"),
+        "half.bag": (data[: len(data) // 2], "truncated"),
+        "end_cut.bag": (data[:-10], "truncated"),
+        # a chunk that claims a 2 GB header: refused before rosbag reads (allocates) it
+        "huge_chunk.bag": (
+            data[:first_chunk] + struct.pack("<I", 0x7FFFFFF0) + data[first_chunk + 4 :],
+            "claims 2147483632 bytes of header",
+        ),
+    }
+    for name, (content, reason) in bad.items():
+        path = tmp_path / name
+        path.write_bytes(content)
+        with pytest.raises(SummaryError) as caught:
+            summarize_bag(path, VEHICLE_YAML)
+        assert str(caught.value).startswith(f"cannot read bag {path}: "), caught.value
+        assert reason in str(caught.value), caught.value
+    assert cli.main(["summary", str(tmp_path / "half.bag"), "--vehicle-config", str(VEHICLE_YAML)]) == 1
+    assert f"cannot read bag {tmp_path / 'half.bag'}: truncated" in capsys.readouterr().err
 
 
 def test_missing_bag_and_topics_name_the_path(tmp_path):

@@ -1,14 +1,15 @@
 #include "ssma_map/class_grid.h"
 
-#include <unistd.h>
-
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <stdexcept>
+
+#include "ssma_map/atomic_file.h"
 
 namespace ssma_map {
 
@@ -32,24 +33,6 @@ std::vector<int8_t> costGrid(const ClassGrid& g, const std::array<int, 3>& cost,
   return out;
 }
 
-bool writeFileAtomically(const std::string& path, const std::function<bool(std::ostream&)>& write) {
-  // Same directory as the target, so that the rename cannot cross file systems; the pid keeps
-  // two writers of the same path apart.
-  const std::string tmp = path + ".tmp" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out || !write(out) || !out.flush()) {
-      out.close();
-      std::remove(tmp.c_str());
-      return false;
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) std::remove(tmp.c_str());
-  return !ec;
-}
-
 namespace {
 
 // Image row 0 is the grid's last row (largest y), as map_server and the ground truth have it.
@@ -63,9 +46,10 @@ cv::Mat flipped(const GridSpec& s, const std::vector<T>& v, int type, const std:
 
 void writeImage(const std::filesystem::path& path, const cv::Mat& img) {
   // cv::imwrite picks the codec from the extension, so the temporary keeps ".png" at the end.
-  const std::filesystem::path tmp = path.string() + ".tmp.png";
-  if (!cv::imwrite(tmp.string(), img)) throw std::runtime_error("cannot write " + tmp.string());
-  std::filesystem::rename(tmp, path);
+  const std::string tmp = path.string() + ".tmp.png";
+  if (!cv::imwrite(tmp, img)) throw std::runtime_error("cannot write " + tmp);
+  std::string error;
+  if (!commitTemporary(tmp, path.string(), &error)) throw std::runtime_error(error);
 }
 
 std::string npyHeader(int height, int width) {
@@ -108,29 +92,30 @@ void saveClassGrid(const ClassGrid& g, const std::string& dir_name, const std::s
   }
   writeImage(dir / (prefix + "_class_color.png"), color);
   const std::string npy = (dir / (prefix + "_probs.npy")).string();
-  if (!writeFileAtomically(npy, [&](std::ostream& out) {
-        out << npyHeader(s.height, s.width);
-        for (int r = s.height - 1; r >= 0; --r)
-          out.write(reinterpret_cast<const char*>(&g.probabilities[static_cast<size_t>(r) * s.width * 3]),
-                    static_cast<std::streamsize>(sizeof(float) * 3 * s.width));
-        return static_cast<bool>(out);
-      }))
-    throw std::runtime_error("cannot write " + npy);
+  const auto write_npy = [&](std::ostream& out) {
+    out << npyHeader(s.height, s.width);
+    for (int r = s.height - 1; r >= 0; --r)
+      out.write(reinterpret_cast<const char*>(&g.probabilities[static_cast<size_t>(r) * s.width * 3]),
+                static_cast<std::streamsize>(sizeof(float) * 3 * s.width));
+    return static_cast<bool>(out);
+  };
+  std::string error;
+  if (!writeFileAtomically(npy, write_npy, &error)) throw std::runtime_error(error);
   const std::string yaml = (dir / (prefix + ".yaml")).string();
-  if (!writeFileAtomically(yaml, [&](std::ostream& out) {
-        out << "# Mobility class grid of an SSMA map, frame 'map'. Image row 0 is the largest y (map_server\n"
-            << "# layout, as the simulator's ground truth); cell (col, row) is centred at\n"
-            << "# (origin_x + col * resolution, origin_y + (height - 1 - row) * resolution).\n";
-        out.precision(10);
-        out << "frame_id: map\nresolution: " << s.resolution << "\norigin_x: " << s.origin_x
-            << "\norigin_y: " << s.origin_y << "\nwidth: " << s.width << "\nheight: " << s.height << "\n";
-        out << "class_image: " << prefix << "_class.png\nexplored_image: " << prefix << "_explored.png\n"
-            << "sources_image: " << prefix << "_sources.png\nprobabilities: " << prefix << "_probs.npy\n"
-            << "classes: {0: low, 1: medium, 2: high, 255: unexplored}\n"
-            << "sources: {1: visual, 2: proprioceptive, 3: both}\n";
-        return static_cast<bool>(out);
-      }))
-    throw std::runtime_error("cannot write " + yaml);
+  const auto write_yaml = [&](std::ostream& out) {
+    out << "# Mobility class grid of an SSMA map, frame 'map'. Image row 0 is the largest y (map_server\n"
+        << "# layout, as the simulator's ground truth); cell (col, row) is centred at\n"
+        << "# (origin_x + col * resolution, origin_y + (height - 1 - row) * resolution).\n";
+    out.precision(10);
+    out << "frame_id: map\nresolution: " << s.resolution << "\norigin_x: " << s.origin_x << "\norigin_y: " << s.origin_y
+        << "\nwidth: " << s.width << "\nheight: " << s.height << "\n";
+    out << "class_image: " << prefix << "_class.png\nexplored_image: " << prefix << "_explored.png\n"
+        << "sources_image: " << prefix << "_sources.png\nprobabilities: " << prefix << "_probs.npy\n"
+        << "classes: {0: low, 1: medium, 2: high, 255: unexplored}\n"
+        << "sources: {1: visual, 2: proprioceptive, 3: both}\n";
+    return static_cast<bool>(out);
+  };
+  if (!writeFileAtomically(yaml, write_yaml, &error)) throw std::runtime_error(error);
 }
 
 }  // namespace ssma_map

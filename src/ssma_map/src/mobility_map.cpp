@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "ssma_map/atomic_file.h"
 #include "ssma_map/morton.h"
 #include "tree_walk.h"
 
@@ -187,18 +188,24 @@ bool MobilityMap::save(const std::string& base, std::string* error) const {
     if (error) *error = "cannot create " + parent.string() + ": " + ec.message();
     return false;
   }
-  if (!writeFileAtomically(base + ".ot", [&](std::ostream& s) { return tree_->writeMobilityTree(s); })) {
-    if (error) *error = "cannot write " + base + ".ot";
-    return false;
-  }
-  if (!writeFileAtomically(base + ".bt", [&](std::ostream& s) { return tree_->writeOccupancyBinary(s); })) {
-    if (error) *error = "cannot write " + base + ".bt";
+  // Each file is replaced whole: a save killed between the two leaves a new .ot beside the
+  // previous .bt, each complete.
+  const auto write_ot = [&](std::ostream& s) { return tree_->writeMobilityTree(s); };
+  const auto write_bt = [&](std::ostream& s) { return tree_->writeOccupancyBinary(s); };
+  std::string why;
+  if (!writeFileAtomically(base + ".ot", write_ot, &why) || !writeFileAtomically(base + ".bt", write_bt, &why)) {
+    if (error) *error = why;
     return false;
   }
   return true;
 }
 
 bool MobilityMap::load(const std::string& path, std::string* error) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    if (error) *error = path + ": no such map file";
+    return false;
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     if (error) *error = path + ": cannot open";

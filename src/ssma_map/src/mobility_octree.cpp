@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <bitset>
+#include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <iomanip>
 #include <istream>
 #include <iterator>
@@ -251,6 +253,46 @@ namespace {
 const char* kOtHeader = "# Octomap OcTree file";
 const char* kBtHeader = "# Octomap OcTree binary file";
 const char* kChecksumTag = "# ssma_map fnv1a64";
+// A .ot header is a few short lines: a file without its 'data' line this early is no .ot.
+constexpr size_t kMaxHeaderBytes = 4096;
+// Node data bytes per node: MobilityOcTreeNode::writeData (4 + 3 + 1) and the child bits (1).
+constexpr size_t kNodeBytes = 9;
+// m: what a map file may plausibly hold (the config allows 0.01 to 2); outside it OctoMap's
+// key arithmetic loses meaning.
+constexpr double kMinResolution = 1e-3, kMaxResolution = 100.0;
+
+// std::getline within `budget` bytes (spent as it reads): false at the end of the stream or
+// when the budget runs out before the newline.
+bool readHeaderLine(std::istream& s, std::string& line, size_t& budget) {
+  line.clear();
+  for (int c; budget > 0 && (c = s.get()) != std::char_traits<char>::eof();) {
+    --budget;
+    if (c == '\n') return true;
+    line.push_back(static_cast<char>(c));
+  }
+  return false;
+}
+
+// Whole-string parses: "12abc", "-3", "1e999" or an empty string are refused.
+bool parseCount(const std::string& text, unsigned long long* out) {
+  if (text.empty() || text.find_first_not_of("0123456789") != std::string::npos || text.size() > 19) return false;
+  *out = std::stoull(text);
+  return true;
+}
+
+bool parseHex64(const std::string& text, uint64_t* out) {
+  if (text.empty() || text.size() > 16 || text.find_first_not_of("0123456789abcdefABCDEF") != std::string::npos)
+    return false;
+  *out = std::stoull(text, nullptr, 16);
+  return true;
+}
+
+bool parseDouble(const std::string& text, double* out) {
+  char* end = nullptr;
+  errno = 0;
+  *out = std::strtod(text.c_str(), &end);
+  return !text.empty() && end == text.c_str() + text.size() && errno == 0 && std::isfinite(*out);
+}
 
 uint64_t fnv1a64(const std::string& bytes) {
   uint64_t h = 1469598103934665603ull;
@@ -331,56 +373,78 @@ std::unique_ptr<MobilityOcTree> MobilityOcTree::readMobilityTree(std::istream& s
     if (error) *error = why;
     return std::unique_ptr<MobilityOcTree>();
   };
+  // Nothing the header claims is believed until it is checked against what follows it:
+  // lines are read within a byte budget, numbers parsed whole and bounded, and the node
+  // count compared with the bytes of node data before any node is allocated.
+  size_t budget = kMaxHeaderBytes;
   std::string line;
-  if (!std::getline(s, line) || line.compare(0, std::string(kOtHeader).size(), kOtHeader) != 0)
+  if (!readHeaderLine(s, line, budget)) {
+    if (s.eof() && line.empty()) return fail("the file is empty");
+    return fail("not an OctoMap .ot file (no header line in the first " + std::to_string(kMaxHeaderBytes) + " bytes)");
+  }
+  if (line.compare(0, std::string(kBtHeader).size(), kBtHeader) == 0)
+    return fail(
+        "an OctoMap binary (.bt) file: it holds occupancy only, without classes; load the .ot file "
+        "saved beside it");
+  if (line.compare(0, std::string(kOtHeader).size(), kOtHeader) != 0)
     return fail("not an OctoMap .ot file (first line is not '" + std::string(kOtHeader) + "')");
   std::string id;
   double res = 0.0;
-  long long size = -1;
-  bool have_checksum = false, have_data = false;
+  unsigned long long size = 0, bytes = 0;
+  bool have_size = false, have_res = false, have_checksum = false, have_data = false;
   uint64_t checksum = 0;
-  size_t bytes = 0;
-  while (std::getline(s, line)) {
+  while (readHeaderLine(s, line, budget)) {
     std::istringstream ls(line);
-    std::string key;
-    ls >> key;
+    std::string key, value;
+    ls >> key >> value;
     if (line.compare(0, std::string(kChecksumTag).size(), kChecksumTag) == 0) {
-      std::string tag1, tag2, word;
-      std::istringstream cs(line);
-      cs >> tag1 >> tag2 >> tag2 >> std::hex >> checksum >> std::dec >> word >> bytes;
-      if (!cs || word != "bytes") return fail("malformed checksum line '" + line + "'");
+      std::string word, count;
+      std::istringstream cs(line.substr(std::string(kChecksumTag).size()));
+      cs >> value >> word >> count;
+      if (word != "bytes" || !parseHex64(value, &checksum) || !parseCount(count, &bytes))
+        return fail("malformed checksum line '" + line + "'");
       have_checksum = true;
     } else if (key.empty() || key[0] == '#') {
       continue;
     } else if (key == "id") {
-      ls >> id;
+      id = value;
     } else if (key == "size") {
-      ls >> size;
+      if (!parseCount(value, &size)) return fail("node count '" + value + "' in the header is not a number");
+      have_size = true;
     } else if (key == "res") {
-      ls >> res;
+      if (!parseDouble(value, &res)) return fail("resolution '" + value + "' in the header is not a number");
+      have_res = true;
     } else if (key == "data") {
       have_data = true;
       break;
     }
   }
-  if (!have_data) return fail("header ends before 'data'");
+  if (!have_data) {
+    if (budget == 0)
+      return fail("no 'data' line in the first " + std::to_string(kMaxHeaderBytes) + " bytes (not a .ot header)");
+    return fail("header ends before 'data' (truncated file?)");
+  }
   if (id != "MobilityOcTree") return fail("tree type is '" + id + "', expected 'MobilityOcTree'");
-  if (!(res > 0.0) || !std::isfinite(res)) return fail("invalid resolution in header");
-  if (size < 0) return fail("header has no node count ('size')");
+  if (!have_res || !(res >= kMinResolution && res <= kMaxResolution)) {
+    std::ostringstream why;
+    why << "resolution " << res << " m in the header is outside " << kMinResolution << " to " << kMaxResolution << " m";
+    return fail(have_res ? why.str() : "header has no resolution ('res')");
+  }
+  if (!have_size) return fail("header has no node count ('size')");
   const std::string data((std::istreambuf_iterator<char>(s)), std::istreambuf_iterator<char>());
   if (have_checksum && data.size() != bytes)
     return fail("node data is " + std::to_string(data.size()) + " bytes, header says " + std::to_string(bytes) +
                 " (truncated file?)");
   if (have_checksum && fnv1a64(data) != checksum) return fail("checksum mismatch (corrupt file)");
+  if (size != data.size() / kNodeBytes || data.size() % kNodeBytes != 0)
+    return fail("header says " + std::to_string(size) + " nodes (" + std::to_string(kNodeBytes) +
+                " bytes each), the node data is " + std::to_string(data.size()) + " bytes (truncated file?)");
   auto tree = std::make_unique<MobilityOcTree>(res);
-  if (size == 0) {
-    if (!data.empty()) return fail("trailing bytes after an empty tree");
-    return tree;
-  }
+  if (size == 0) return tree;
   std::istringstream ds(data);
   if (!tree->readData(ds)) return fail("node data is truncated or malformed");
   if (ds.peek() != std::char_traits<char>::eof()) return fail("trailing bytes after the node data");
-  if (static_cast<long long>(tree->size()) != size)
+  if (tree->size() != size)
     return fail("read " + std::to_string(tree->size()) + " nodes, header says " + std::to_string(size));
   return tree;
 }

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
+#include <random>
 
 #include "ssma_map/mobility_map.h"
 
@@ -241,6 +242,50 @@ TEST(MobilityMap, SaveLoadRoundTripsClassesAndOccupancy) {
   MobilityMap other(coarse);
   EXPECT_FALSE(other.load(dir + "/sub/map.ot", &error));
   EXPECT_NE(error.find("resolution"), std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(MobilityMap, BadMapFilesAreRefusedWithTheirNameAndWhatIsWrong) {
+  MobilityMap map;
+  insertGround(map, 0.0, 2.0, 0.0, 2.0, 0.05);
+  map.addProprioceptive(pose(1.0, 1.0, 0.22, 0.0), {0.1f, 0.1f, 0.8f});
+  const std::string dir = tempDir("bad_files");
+  std::string error;
+  ASSERT_TRUE(map.save(dir + "/map", &error)) << error;
+  std::string ot;
+  {
+    std::ifstream in(dir + "/map.ot", std::ios::binary);
+    ot.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  std::string noise(20000, '\0');
+  std::mt19937 rng(3);
+  for (char& c : noise) c = static_cast<char>(rng());
+  std::string huge = ot;  // a node count no file of this size can hold
+  const size_t size_at = huge.find("\nsize ") + 1;
+  huge.replace(size_at, huge.find('\n', size_at) - size_at, "size 4000000000000");
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"empty.ot", ""}, {"random.ot", noise}, {"half.ot", ot.substr(0, ot.size() / 2)}, {"huge_count.ot", huge}};
+  for (const auto& [name, bytes] : files) std::ofstream(dir + "/" + name, std::ios::binary) << bytes;
+  std::filesystem::copy_file(dir + "/map.bt", dir + "/renamed_bt.ot");
+  const std::vector<std::pair<std::string, std::string>> expected = {
+      {"empty.ot", "the file is empty"},
+      {"random.ot", "not an OctoMap .ot file"},
+      {"half.ot", "(truncated file?)"},
+      {"huge_count.ot", "header says 4000000000000 nodes"},
+      {"renamed_bt.ot", "an OctoMap binary (.bt) file"},
+      {"map.bt", "an OctoMap binary (.bt) file"},
+      {"missing.ot", "no such map file"}};
+  MobilityMap loaded;
+  ASSERT_TRUE(loaded.load(dir + "/map.ot", &error)) << error;
+  const GridSpec spec = map.exploredGridSpec();
+  for (const auto& [name, reason] : expected) {
+    error.clear();
+    EXPECT_FALSE(loaded.load(dir + "/" + name, &error)) << name;
+    EXPECT_EQ(error.rfind(dir + "/" + name + ": ", 0), 0u) << error;  // starts with the file's path
+    EXPECT_NE(error.find(reason), std::string::npos) << error;
+  }
+  EXPECT_EQ(loaded.tree().size(), map.tree().size());  // refusals leave the loaded map alone
+  EXPECT_EQ(loaded.classGrid(spec).classes, map.classGrid(spec).classes);
   std::filesystem::remove_all(dir);
 }
 

@@ -242,14 +242,106 @@ TEST(MobilityOcTree, CorruptFilesAreRefusedWithAReason) {
   other.replace(other.find("id MobilityOcTree"), 17, "id ColorOcTree   ");
   refused(other, "ColorOcTree");
 
-  // Without the checksum line the structural checks still catch a truncation, and
+  // Without the checksum line the node count still catches a truncation, and
   // OctoMap's generic reader does not recurse on garbage (it yields an empty tree).
   std::string unchecked = good;
   const size_t tag = unchecked.find("# ssma_map");
   unchecked.erase(tag, unchecked.find('\n', tag) - tag + 1);
-  refused(unchecked.substr(0, unchecked.size() - 7), "truncated or malformed");
+  refused(unchecked.substr(0, unchecked.size() - 7), "truncated");
   std::istringstream in(unchecked.substr(0, unchecked.size() - 7));
   std::unique_ptr<octomap::AbstractOcTree> generic(octomap::AbstractOcTree::read(in));
   ASSERT_TRUE(generic);
   EXPECT_EQ(generic->size(), 0u);
+}
+
+namespace {
+
+// The reason readMobilityTree gives for `bytes`; "" when it reads them.
+std::string reasonFor(const std::string& bytes) {
+  std::istringstream in(bytes);
+  std::string error;
+  if (MobilityOcTree::readMobilityTree(in, &error)) return "";
+  EXPECT_FALSE(error.empty());
+  return error;
+}
+
+// `ot` with the header line starting with `key` replaced by `line`.
+std::string withHeaderLine(std::string ot, const std::string& key, const std::string& line) {
+  const size_t at = ot.find("\n" + key) + 1;
+  EXPECT_NE(at, 0u) << key;
+  return ot.replace(at, ot.find('\n', at) - at, line);
+}
+
+}  // namespace
+
+TEST(MobilityOcTree, HeaderSizesAreCheckedBeforeTheyAreUsed) {
+  MobilityOcTree tree(0.1);
+  addSlab(tree, 1, 0);
+  const std::string good = writeOt(tree);
+  ASSERT_EQ(reasonFor(good), "");
+  std::string unchecked = good;
+  const size_t tag = unchecked.find("# ssma_map");
+  unchecked.erase(tag, unchecked.find('\n', tag) - tag + 1);
+  ASSERT_EQ(reasonFor(unchecked), "");
+
+  // A node count far beyond the data is refused before a node is made (a trusting reader
+  // would reserve or recurse for 10^15 nodes); so are counts that are not numbers.
+  EXPECT_NE(
+      reasonFor(withHeaderLine(unchecked, "size", "size 1000000000000000")).find("header says 1000000000000000 nodes"),
+      std::string::npos);
+  EXPECT_NE(reasonFor(withHeaderLine(unchecked, "size", "size 99999999999999999999999")).find("not a number"),
+            std::string::npos);
+  EXPECT_NE(reasonFor(withHeaderLine(unchecked, "size", "size -3")).find("not a number"), std::string::npos);
+  EXPECT_NE(reasonFor(withHeaderLine(good, "size", "size 1")).find("header says 1 nodes"), std::string::npos);
+  // The checksum line's byte count is compared with the data, never used to read.
+  const std::string huge_bytes =
+      withHeaderLine(good, "# ssma_map", good.substr(good.find("# ssma_map"), 35) + " bytes 18446744073709551");
+  EXPECT_NE(reasonFor(huge_bytes).find("header says 18446744073709551"), std::string::npos) << reasonFor(huge_bytes);
+  // Resolutions a map cannot have.
+  for (const char* res : {"res 1e300", "res 0", "res -0.1", "res 1e-9"})
+    EXPECT_NE(reasonFor(withHeaderLine(good, "res", res)).find("outside"), std::string::npos) << res;
+  for (const char* res : {"res nan", "res inf", "res 0.1x", "res 1e999"})
+    EXPECT_NE(reasonFor(withHeaderLine(good, "res", res)).find("not a number"), std::string::npos) << res;
+  // A header that never reaches 'data' is given up after 4 KiB, however long the file.
+  const std::string endless = "# Octomap OcTree file\n" + std::string(1 << 20, '#');
+  EXPECT_NE(reasonFor(endless).find("no 'data' line in the first 4096 bytes"), std::string::npos);
+  EXPECT_NE(reasonFor(std::string(1 << 20, 'x')).find("not an OctoMap .ot file"), std::string::npos);
+  EXPECT_NE(reasonFor("").find("empty"), std::string::npos);
+  EXPECT_NE(reasonFor(good.substr(0, good.find("\ndata\n"))).find("truncated"), std::string::npos);
+  // The .bt export is refused as what it is.
+  std::stringstream bt;
+  ASSERT_TRUE(tree.writeOccupancyBinary(bt));
+  EXPECT_NE(reasonFor(bt.str()).find("binary (.bt) file"), std::string::npos) << reasonFor(bt.str());
+}
+
+TEST(MobilityOcTree, EveryTruncationAndRandomDataIsRefused) {
+  MobilityOcTree tree(0.1);
+  addSlab(tree, 2, 0);
+  addSlab(tree, 0, 16);
+  const std::string good = writeOt(tree);
+  std::string unchecked = good;
+  const size_t tag = unchecked.find("# ssma_map");
+  unchecked.erase(tag, unchecked.find('\n', tag) - tag + 1);
+  // Every cut, with and without the checksum line (the node count then catches it).
+  for (const std::string& file : {good, unchecked})
+    for (size_t n = 0; n < file.size(); ++n) ASSERT_NE(reasonFor(file.substr(0, n)), "") << "cut at " << n;
+  std::mt19937 rng(16);
+  const size_t data_at = unchecked.find("\ndata\n") + 6;
+  for (int trial = 0; trial < 200; ++trial) {
+    std::string noise(1 + rng() % 5000, '\0');
+    for (char& c : noise) c = static_cast<char>(rng());
+    EXPECT_NE(reasonFor(noise), "");
+    // A whole header over random node data of the right length: the structural checks (no
+    // checksum to catch it) refuse it, or it is a valid tree of that many nodes.
+    std::string body = unchecked;
+    for (size_t i = data_at; i < body.size(); ++i) body[i] = static_cast<char>(rng());
+    std::istringstream in(body);
+    std::string error;
+    std::unique_ptr<MobilityOcTree> t = MobilityOcTree::readMobilityTree(in, &error);
+    if (t) {
+      EXPECT_EQ(t->size(), tree.size());
+    } else {
+      EXPECT_FALSE(error.empty());
+    }
+  }
 }

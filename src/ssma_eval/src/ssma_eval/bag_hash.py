@@ -43,8 +43,7 @@ def hash_bag(
     import rosbag  # here, so that --help works without ROS
 
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise BagHashError(f"no bag at {path}")
+    _check_layout(path)
     digests: dict[str, hashlib._Hash] = {}
     counts: dict[str, int] = {}
     types: dict[str, str] = {}
@@ -79,9 +78,22 @@ def combined_hash(hashes: dict[str, TopicHash]) -> str:
     return digest.hexdigest()
 
 
+def _check_layout(path: pathlib.Path) -> None:
+    """Refuses a missing, truncated or damaged bag before rosbag trusts the sizes it claims."""
+    from ssma_learning.bag_layout import layout_problem
+
+    if not path.is_file():
+        raise BagHashError(f"no bag at {path}")
+    problem = layout_problem(path)
+    if problem is not None:
+        raise BagHashError(f"cannot read bag {path}: {problem}")
+
+
 def bag_counts(path: pathlib.Path | str) -> dict[str, int]:
     """{topic: messages} of a bag, from its index (fast)."""
     import rosbag
+
+    _check_layout(pathlib.Path(path))
 
     try:
         with rosbag.Bag(str(path), "r") as bag:

@@ -20,6 +20,7 @@ import yaml
 
 from ssma_eval.paths import repo_root
 from ssma_eval.stuck import StateSamples, StuckThresholds, count_by_cause, detect_stuck
+from ssma_learning.bag_layout import layout_problem
 
 _log = logging.getLogger(__name__)
 
@@ -59,6 +60,10 @@ def read_bag(path: os.PathLike | str, config: SummaryConfig = SummaryConfig()) -
     path = pathlib.Path(path)
     if not path.is_file():
         raise SummaryError(f"no bag at {path}")
+    # Lengths and positions are checked against the file before rosbag believes them.
+    problem = layout_problem(path)
+    if problem is not None:
+        raise SummaryError(f"cannot read bag {path}: {problem}")
     state, odom = [], []
     try:
         with rosbag.Bag(str(path), "r") as bag:

@@ -205,6 +205,11 @@ class _Replay:
         tick(start)
         pending = collections.deque()  # estimates waiting for the transforms after their stamp
         next_line, count = 0.1, 0
+        from ssma_learning.bag_layout import layout_problem
+
+        problem = layout_problem(bag_path)
+        if problem is not None:
+            raise MapEvalError(f"cannot read bag {bag_path}: {problem}")
         with rosbag.Bag(str(bag_path), "r") as bag:
             for topic, msg, t in bag.read_messages():
                 now = t.to_sec()

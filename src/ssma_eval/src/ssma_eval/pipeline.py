@@ -359,14 +359,24 @@ def _sha256_of_files(paths: list[pathlib.Path], root: pathlib.Path) -> str:
 
 
 def fingerprint(root: pathlib.Path, config: PipelineConfig, worlds: dict, git: dict) -> dict:
-    """What a run's figures are a function of: the code (commit, and whether tracked files
-    differed from it), the shipped configuration (every file under config/), the scenario's
+    """What a run's figures are a function of: the code (commit, and a hash of what tracked
+    files differed from it by), the shipped configuration (every file under config/), the scenario's
     settings, and the content of every world's bag. Two runs with the same fingerprint must
     give the same figures; ``sha256`` is one hash of it all."""
     config_files = [p for p in (root / "config").rglob("*") if p.is_file()]
+    diff = None
+    if git.get("git_dirty"):
+        try:  # what the tracked files differ from the commit by
+            out = subprocess.run(
+                ["git", "-C", str(root), "diff", "HEAD", "--binary"], capture_output=True, timeout=60, check=True
+            ).stdout
+            diff = hashlib.sha256(out).hexdigest()
+        except (OSError, subprocess.SubprocessError):
+            diff = "unknown"
     record = {
         "git_commit": git.get("git_commit"),
         "git_dirty": git.get("git_dirty"),
+        "git_diff_sha256": diff,
         "config_sha256": _sha256_of_files(config_files, root),
         "settings_sha256": hashlib.sha256(
             json.dumps(dataclasses.asdict(config), sort_keys=True).encode()

@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
-from ssma_learning.checkpoint import read_payload, write_payload
+from ssma_learning.checkpoint import CheckpointError, error_summary, read_payload, write_payload
 from ssma_learning.segmentation import (
     CLASS_NAMES,
     MIRROR_AVERAGE,
@@ -69,7 +69,7 @@ class SegTrainConfig:
             raise ValueError(f"ema_decay must be in [0, 1), not {self.ema_decay}")
 
 
-class SegCheckpointError(RuntimeError):
+class SegCheckpointError(CheckpointError):
     """A segmentation checkpoint that is missing, unreadable or not one of ours; names the path."""
 
 
@@ -349,9 +349,7 @@ class LoadedSegmenter:
 def load_segmenter(path: str | os.PathLike) -> LoadedSegmenter:
     """The segmenter in ``path``; SegCheckpointError naming the path for a missing, corrupt or foreign file."""
     path = pathlib.Path(path)
-    payload = read_payload(path, SegCheckpointError, "segmentation checkpoint")
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise SegCheckpointError(f"{path} is not an {FORMAT} checkpoint")
+    payload = read_payload(path, FORMAT, SegCheckpointError, "segmentation checkpoint")
     try:
         # The weights are in the checkpoint: the ImageNet file it started from is not needed again.
         cfg = dataclasses.replace(SegmentationConfig(**payload["seg_config"]), imagenet_weights=None)
@@ -359,7 +357,7 @@ def load_segmenter(path: str | os.PathLike) -> LoadedSegmenter:
         model.load_state_dict(payload["state_dict"])
         bev = BevConfig(**payload["bev_config"])
         names = tuple(payload["class_names"])
-    except (KeyError, ValueError, TypeError, RuntimeError) as err:
-        raise SegCheckpointError(f"{path}: inconsistent checkpoint: {err}") from err
+    except (KeyError, ValueError, TypeError, AttributeError, RuntimeError) as err:
+        raise SegCheckpointError(f"{path}: inconsistent checkpoint: {error_summary(err)}") from err
     model.eval()
     return LoadedSegmenter(model, bev, names, payload.get("meta", {}))

@@ -28,14 +28,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import pickle
-import zipfile
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 import torchvision
 from torch import nn
+
+from ssma_learning.checkpoint import error_summary
 
 CLASS_NAMES = ("low", "medium", "high")
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -170,10 +170,16 @@ def load_imagenet_weights(backbone: nn.Module, path: str | os.PathLike) -> None:
     (the classifier's weights may be absent: only ``features.*`` is required)."""
     if not os.path.isfile(path):
         raise WeightsError(f"no ImageNet weights file at {path}")
+    if os.path.getsize(path) == 0:
+        raise WeightsError(f"{path} is not a readable state_dict: the file is empty (0 bytes)")
     try:
+        # torchvision's file may predate torch.save's zip format, so checkpoint.read_payload's
+        # archive checks do not apply; weights_only keeps a foreign pickle from running code.
         state = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as err:
-        raise WeightsError(f"{path} is not a readable state_dict (corrupt or truncated?): {err}") from err
+    except Exception as err:  # a corrupt file fails in many ways; all mean the same
+        raise WeightsError(
+            f"{path} is not a readable state_dict (corrupt or truncated?): {error_summary(err)}"
+        ) from err
     if not isinstance(state, dict) or not any(str(k).startswith("features.") for k in state):
         raise WeightsError(f"{path} is not a mobilenet_v2 state_dict (no features.* tensors)")
     features = {k: v for k, v in state.items() if k.startswith("features.")}

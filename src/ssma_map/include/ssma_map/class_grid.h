@@ -6,8 +6,6 @@
 
 #include <array>
 #include <cstdint>
-#include <functional>
-#include <iosfwd>
 #include <string>
 #include <vector>
 
@@ -42,7 +40,7 @@ struct ClassGrid {
 /// `class_cost` when `expected` is true, else the cost of the most likely class.
 std::vector<int8_t> costGrid(const ClassGrid& grid, const std::array<int, 3>& class_cost, bool expected);
 
-/// Writes into `dir` (created if missing), each file atomically (temporary name + rename):
+/// Writes into `dir` (created if missing), each file atomically (atomic_file.h):
 ///   <prefix>_class.png       8-bit class id (0, 1, 2; 255 unexplored)
 ///   <prefix>_explored.png    8-bit, 255 explored, 0 not
 ///   <prefix>_sources.png     8-bit EvidenceSource bits
@@ -53,10 +51,5 @@ std::vector<int8_t> costGrid(const ClassGrid& grid, const std::array<int, 3>& cl
 /// cell with terrain_class.png when the GridSpec matches the world's. Throws
 /// std::runtime_error naming the file that could not be written.
 void saveClassGrid(const ClassGrid& grid, const std::string& dir, const std::string& prefix = "mobility");
-
-/// Writes `path` through a temporary file in the same directory and a rename, so that a
-/// reader never sees half a file; `write` fills the stream and returns false on failure.
-/// Returns false (and removes the temporary) when writing or renaming failed.
-bool writeFileAtomically(const std::string& path, const std::function<bool(std::ostream&)>& write);
 
 }  // namespace ssma_map

@@ -107,11 +107,13 @@ class MobilityMap {
   /// Removes everything.
   void clear();
   /// Writes `<base>.ot` (occupancy and classes, MobilityOcTree) and `<base>.bt` (occupancy
-  /// only, an OctoMap OcTree that octovis and the octomap tools open), each atomically.
+  /// only, an OctoMap OcTree that octovis and the octomap tools open), each atomically
+  /// (atomic_file.h: a save killed at any point leaves each file whole, old or new).
   /// On failure returns false and says why in `error`.
   bool save(const std::string& base, std::string* error) const;
-  /// Replaces the map with the .ot file at `path`. A corrupt, truncated or foreign file, or
-  /// one of another resolution, is refused (false, map unchanged, reason in `error`).
+  /// Replaces the map with the .ot file at `path`. A missing, empty, corrupt, truncated or
+  /// foreign file (a .bt included), or one of another resolution, is refused (false, map
+  /// unchanged, `error` = "<path>: <reason>"; see MobilityOcTree::readMobilityTree).
   bool load(const std::string& path, std::string* error);
 
   /// Size and coverage (walks the tree: call at diagnostic rate, not per message).

@@ -136,7 +136,10 @@ class MobilityOcTree : public octomap::OccupancyOcTreeBase<MobilityOcTreeNode> {
   bool writeOccupancyBinary(std::ostream& s) const;
 
   /// Reads a .ot stream written by writeMobilityTree; returns nullptr and fills `error` when
-  /// the header, checksum, node data or node count is wrong.
+  /// the header, checksum, node data or node count is wrong. Sizes in the header are not
+  /// trusted: it must end within 4 KiB, the resolution lie in [1 mm, 100 m] and the node count
+  /// match the bytes of node data (9 a node) before any node is created, so a damaged or
+  /// hostile file costs at most its own size in memory. A .bt file is refused as such.
   static std::unique_ptr<MobilityOcTree> readMobilityTree(std::istream& s, std::string* error);
   /// Writes the tree (.ot, AbstractOcTree format plus a checksum comment in the header).
   bool writeMobilityTree(std::ostream& s) const;

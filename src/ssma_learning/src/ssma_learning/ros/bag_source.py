@@ -12,6 +12,7 @@ import pathlib
 
 import numpy as np
 
+from ssma_learning.bag_layout import layout_problem
 from ssma_learning.datasets import SimArrays, SimSource
 
 STATE_FIELDS = (
@@ -29,21 +30,37 @@ WHEEL_FIELDS = ("wheel_rpm", "suspension_travel", "wheel_slip", "sinkage")
 
 
 class BagReadError(RuntimeError):
-    """A bag that cannot be read; the message names its path."""
+    """A bag that cannot be read; the message names its path and what is wrong."""
+
+
+def open_bag(path: str | pathlib.Path):
+    """The rosbag.Bag at ``path`` for reading, once its record layout has been checked
+    (bag_layout: a truncated, random or damaged file is refused before rosbag trusts a length
+    in it). Raises BagReadError naming the path and what is wrong."""
+    import rosbag  # ROS layer only
+
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise BagReadError(f"{path}: no such bag")
+    problem = layout_problem(path)
+    if problem is not None:
+        raise BagReadError(f"{path}: cannot read the bag: {problem}")
+    try:
+        return rosbag.Bag(str(path), "r")
+    except Exception as err:  # rosbag raises many kinds for a damaged file
+        raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from err
 
 
 def read_bag_arrays(
     path: str | pathlib.Path, imu_topic: str = "/imu/data", state_topic: str = "/vehicle/state"
 ) -> SimArrays:
     """Arrays of the IMU and vehicle-state messages of one bag, by header stamp."""
-    import rosbag  # ROS layer only
-
     path = pathlib.Path(path)
     imu_t, lin, ang, ori = [], [], [], []
     st_t = []
     st = {f: [] for f in STATE_FIELDS + WHEEL_FIELDS}
-    try:
-        with rosbag.Bag(str(path), "r") as bag:
+    with open_bag(path) as bag:
+        try:
             for topic, msg, _ in bag.read_messages(topics=[imu_topic, state_topic]):
                 if topic == imu_topic:
                     imu_t.append(msg.header.stamp.to_sec())
@@ -57,8 +74,8 @@ def read_bag_arrays(
                         st[f].append(getattr(msg, f))
                     for f in WHEEL_FIELDS:
                         st[f].append(tuple(getattr(msg, f)))
-    except Exception as err:  # rosbag raises many kinds for a corrupt or truncated file
-        raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from err
+        except Exception as err:  # damage inside a chunk fails in many ways; all mean the same
+            raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from err
     if len(imu_t) < 2 or len(st_t) < 2:
         raise BagReadError(f"{path}: no {imu_topic} or {state_topic} messages")
     return SimArrays(
@@ -113,12 +130,10 @@ def read_camera_geometry(
 ) -> tuple[np.ndarray, tuple[int, int], np.ndarray]:
     """K (3x3), (width, height) and the 4x4 pose of the camera's optical frame in
     ``base_frame``, from the bag's first CameraInfo and its /tf_static chain."""
-    import rosbag
-
     path = pathlib.Path(path)
     info, edges = None, {}
-    try:
-        with rosbag.Bag(str(path), "r") as bag:
+    with open_bag(path) as bag:
+        try:
             for topic, msg, _ in bag.read_messages(topics=[info_topic, "/tf_static"]):
                 if topic == info_topic and info is None:
                     info = msg
@@ -127,8 +142,8 @@ def read_camera_geometry(
                         edges[tf.child_frame_id] = (tf.header.frame_id, transform_matrix(tf.transform))
                 if info is not None and len(edges) >= 2 and info.header.frame_id in edges:
                     break
-    except Exception as err:
-        raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from err
+        except Exception as err:
+            raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from err
     if info is None:
         raise BagReadError(f"{path}: no {info_topic}")
     T, frame = np.eye(4), info.header.frame_id
@@ -142,20 +157,18 @@ def read_camera_geometry(
 
 def read_pose_track(path: str | pathlib.Path, odom_topic: str = "/ground_truth/odom"):
     """The ground-truth track of a bag (a bev_dataset.PoseTrack, with z and orientation)."""
-    import rosbag
-
     from ssma_learning.bev_dataset import PoseTrack
 
     t, xyz, quat = [], [], []
-    try:
-        with rosbag.Bag(str(path), "r") as bag:
+    with open_bag(path) as bag:
+        try:
             for _, msg, _ in bag.read_messages(topics=[odom_topic]):
                 p, q = msg.pose.pose.position, msg.pose.pose.orientation
                 t.append(msg.header.stamp.to_sec())
                 xyz.append((p.x, p.y, p.z))
                 quat.append((q.x, q.y, q.z, q.w))
-    except Exception as err:
-        raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from err
+        except Exception as err:
+            raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from err
     xyz, q = np.asarray(xyz, float).reshape(-1, 3), np.asarray(quat, float).reshape(-1, 4)
     yaw = np.arctan2(2 * (q[:, 3] * q[:, 2] + q[:, 0] * q[:, 1]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))
     return PoseTrack(np.asarray(t), xyz[:, 0], xyz[:, 1], np.unwrap(yaw), z=xyz[:, 2], quat=q)
@@ -163,11 +176,18 @@ def read_pose_track(path: str | pathlib.Path, odom_topic: str = "/ground_truth/o
 
 def iter_camera_frames(path: str | pathlib.Path, image_topic: str = "/camera/image_raw"):
     """(stamp, rgb image) of every rgb8/bgr8 image in the bag, in order."""
-    import rosbag
-
-    with rosbag.Bag(str(path), "r") as bag:
-        for _, msg, _ in bag.read_messages(topics=[image_topic]):
+    with open_bag(path) as bag:
+        messages = bag.read_messages(topics=[image_topic])
+        while True:
+            try:
+                _, msg, _ = next(messages)
+            except StopIteration:
+                return
+            except Exception as err:  # damage inside a chunk; the frames before it were yielded
+                raise BagReadError(f"{path}: cannot read the bag ({type(err).__name__}: {err})") from err
             if msg.encoding not in ("rgb8", "bgr8") or msg.height == 0:
                 continue
+            if len(msg.data) != msg.height * msg.width * 3:
+                raise BagReadError(f"{path}: a {msg.width}x{msg.height} {msg.encoding} image of {len(msg.data)} bytes")
             img = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.width, 3)
             yield msg.header.stamp.to_sec(), img if msg.encoding == "rgb8" else img[..., ::-1]

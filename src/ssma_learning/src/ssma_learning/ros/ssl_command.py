@@ -179,17 +179,12 @@ def replay_drive(
       are deserialised only when asked for: most are skipped),
     - ("estimate", t, Estimate) at ``rate`` Hz of IMU time, as proprio_node's timer asks.
     """
-    import rosbag
-
     from ssma_learning.online import STATE_FIELDS
-    from ssma_learning.ros.bag_source import BagReadError
+    from ssma_learning.ros.bag_source import open_bag
 
     topics = [imu_topic, state_topic, odom_topic] + ([image_topic] if images else [])
     period, next_tick = 1.0 / rate, None
-    try:
-        bag = rosbag.Bag(str(bag_path), "r")
-    except Exception as err:  # rosbag raises many kinds for a missing or corrupt file
-        raise BagReadError(f"{bag_path}: cannot read the bag ({type(err).__name__}: {err})") from err
+    bag = open_bag(bag_path)  # BagReadError names the path and what is wrong
     with bag:
         for topic, raw, _ in bag.read_messages(topics=topics, raw=True):
             pytype = raw[4]
