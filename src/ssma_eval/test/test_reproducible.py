@@ -1,7 +1,7 @@
 """The same world collected alone and under load gives the same bag, and loses nothing.
 
 Real runs of ``ssma collect`` (sim_node with its camera, the driver, strict lockstep): a
-20 s drive of one seed, first alone, then while another camera world is collected beside it
+30 s drive of one seed (with a reset of the vehicle), first alone, then while another camera world is collected beside it
 and two processes keep both cores busy. Every topic's messages must be the same, byte for
 byte with their stamps (``ssma bag-hash``), and every message the simulator counted must be
 in its bag.
@@ -26,7 +26,8 @@ pytestmark = pytest.mark.skipif(
     not SIM_NODE.is_file() or shutil.which("roslaunch") is None, reason="sim_node not built"
 )
 
-SEED, DURATION = 5, 20.0
+#: seed 3 gives the driver up and resets the vehicle at 21.7 s: the reset must land on the same tick
+SEED, DURATION = 3, 30.0
 
 
 def _collect(seed: int, run_dir: pathlib.Path) -> dict:
@@ -74,6 +75,7 @@ def test_a_world_collected_alone_and_under_load_gives_the_same_bag(tmp_path):
         assert collection["lost_messages"] == 0, collection
         assert collection["reproducible"] is True, summary["sim_stats"]["lockstep"]
         assert summary["sim"]["camera_frames"] == int(DURATION * 10)
+        assert summary["sim_stats"]["resets"] >= 1 and summary["sim_stats"]["lockstep"]["late_resets"] == 0
     # The load was real: the loaded run ran slower, and the other world's drive is another.
     assert loaded["sim_stats"]["real_time_factor"] < alone["sim_stats"]["real_time_factor"]
     assert other["collection"]["bag_sha256"] != alone["collection"]["bag_sha256"]

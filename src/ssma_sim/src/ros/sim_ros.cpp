@@ -12,6 +12,7 @@
 #include <tf2_msgs/TFMessage.h>
 #include <visualization_msgs/Marker.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -99,7 +100,15 @@ SimNode::SimNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
   diag_pub_ = nh.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   drive_sub_ = nh.subscribe("cmd_drive", 10, &SimNode::onDriveCommand, this, ros::TransportHints().tcpNoDelay());
   twist_sub_ = nh.subscribe("cmd_vel", 10, &SimNode::onTwist, this, ros::TransportHints().tcpNoDelay());
-  reset_srv_ = pnh.advertiseService("reset_vehicle", &SimNode::onReset, this);
+  ros::AdvertiseServiceOptions reset_options = ros::AdvertiseServiceOptions::create<ssma_msgs::ResetVehicle>(
+      "reset_vehicle",
+      [this](ssma_msgs::ResetVehicle::Request& req, ssma_msgs::ResetVehicle::Response& res) {
+        return onReset(req, res);
+      },
+      ros::VoidPtr(), &reset_queue_);
+  reset_srv_ = pnh.advertiseService(reset_options);
+  reset_spinner_ = std::make_unique<ros::AsyncSpinner>(1, &reset_queue_);
+  reset_spinner_->start();
 }
 
 double SimNode::wallSeconds() const {
@@ -140,6 +149,12 @@ void SimNode::run() {
       break;
     }
   }
+  {
+    std::lock_guard<std::mutex> lock(reset_mutex_);
+    stopping_ = true;  // a reset still waiting is answered "failed"
+  }
+  reset_done_.notify_all();
+  reset_spinner_->stop();
   if (bag_) {
     bag_->close();
     ROS_INFO("sim: bag %s written", bag_->path().c_str());
@@ -162,7 +177,37 @@ void SimNode::waitForDriverReady() {
              sc.lockstep_start_timeout);
 }
 
+void SimNode::serviceResets() {
+  std::lock_guard<std::mutex> lock(reset_mutex_);
+  if (reset_requests_.empty()) return;
+  const double now_s = sim_->time();
+  bool any = false;
+  for (ResetRequest* r : reset_requests_) {
+    if (r->acts_at > now_s + 1e-9) continue;  // its tick's command acts later
+    if (r->acts_at >= 0.0 && r->acts_at < now_s - 1e-9) {
+      ++late_resets_;  // a driver not in step with the sim: counted, done now
+      ROS_WARN("sim: a reset for %.3f s arrived at %.3f s (this run will not repeat exactly)", r->acts_at, now_s);
+    }
+    std::string message;
+    r->res->success = sim_->reset(r->req->random, r->req->x, r->req->y, r->req->yaw, &message);
+    r->res->message = message;
+    const Eigen::Isometry3d T = sim_->vehicle().pose();
+    r->res->x = T.translation().x();
+    r->res->y = T.translation().y();
+    r->res->z = T.translation().z();
+    r->res->yaw = std::atan2(T.linear()(1, 0), T.linear()(0, 0));
+    if (r->res->success) ++resets_;
+    r->done = any = true;
+  }
+  if (!any) return;
+  reset_requests_.erase(std::remove_if(reset_requests_.begin(), reset_requests_.end(),
+                                       [](const ResetRequest* r) { return r->done; }),
+                        reset_requests_.end());
+  reset_done_.notify_all();
+}
+
 void SimNode::applyDueCommands() {
+  serviceResets();
   // In lockstep a command acts one period after its stamp (see waitForDriver). It goes into
   // the bag when it acts: whether a command still on its way when the run stops arrived in
   // time is the machine's timing, not the run's.
@@ -439,6 +484,7 @@ void SimNode::publishDiagnostics() {
   kv("lockstep_waits", std::to_string(lockstep_waits_));
   kv("lockstep_timeouts", std::to_string(lockstep_timeouts_));
   kv("driver_losses", std::to_string(driver_losses_));
+  kv("late_resets", std::to_string(late_resets_));
   kv("driver_engaged", driver_engaged_ ? "true" : "false");
   kv("resets", std::to_string(resets_));
   kv("watchdog_braking", sim_->watchdogActive() ? "true" : "false");
@@ -465,8 +511,11 @@ void SimNode::writeStats() const {
     out << ", \"lockstep\": {\"period_s\": " << sim_->config().sim.lockstep
         << ", \"started_with_driver\": " << (started_with_driver_ ? "true" : "false")
         << ", \"waits\": " << lockstep_waits_ << ", \"timeouts\": " << lockstep_timeouts_
-        << ", \"driver_losses\": " << driver_losses_ << ", \"reproducible\": "
-        << (lockstep && started_with_driver_ && lockstep_timeouts_ == 0 && driver_losses_ == 0 ? "true" : "false")
+        << ", \"driver_losses\": " << driver_losses_ << ", \"late_resets\": " << late_resets_
+        << ", \"reproducible\": "
+        << (lockstep && started_with_driver_ && lockstep_timeouts_ == 0 && driver_losses_ == 0 && late_resets_ == 0
+                ? "true"
+                : "false")
         << "}";
     out << ", \"bag\": ";
     if (bag_path_.empty())
@@ -532,15 +581,17 @@ void SimNode::onTwist(const geometry_msgs::Twist::ConstPtr& msg) {
 }
 
 bool SimNode::onReset(ssma_msgs::ResetVehicle::Request& req, ssma_msgs::ResetVehicle::Response& res) {
-  std::string message;
-  res.success = sim_->reset(req.random, req.x, req.y, req.yaw, &message);
-  res.message = message;
-  const Eigen::Isometry3d T = sim_->vehicle().pose();
-  res.x = T.translation().x();
-  res.y = T.translation().y();
-  res.z = T.translation().z();
-  res.yaw = std::atan2(T.linear()(1, 0), T.linear()(0, 0));
-  if (res.success) ++resets_;
+  // Lockstep: a reset stamped with a control tick happens when that tick's command acts, the
+  // instant the sim waits for that command at (the driver sends it only once answered).
+  const double period = sim_->config().sim.lockstep;
+  ResetRequest r{&req, &res, (lockstep_steps_ > 0 && !req.stamp.isZero()) ? req.stamp.toSec() + period : -1.0};
+  std::unique_lock<std::mutex> lock(reset_mutex_);
+  reset_requests_.push_back(&r);
+  reset_done_.wait(lock, [&] { return r.done || stopping_; });
+  if (!r.done) {
+    reset_requests_.erase(std::remove(reset_requests_.begin(), reset_requests_.end(), &r), reset_requests_.end());
+    return false;
+  }
   return true;
 }
 

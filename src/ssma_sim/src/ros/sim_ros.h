@@ -1,16 +1,20 @@
 // ROS layer of the simulator: parameters -> SimulatorConfig, messages in and out.
 #pragma once
 
+#include <ros/callback_queue.h>
 #include <ros/ros.h>
 #include <tf2_ros/static_transform_broadcaster.h>
 #include <tf2_ros/transform_broadcaster.h>
 
 #include <chrono>
+#include <condition_variable>
 #include <deque>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "ssma_msgs/DriveCommand.h"
 #include "ssma_msgs/ResetVehicle.h"
@@ -58,7 +62,11 @@ class SimNode {
   bool lockstepTick() const { return lockstep_steps_ > 0 && sim_->steps() % lockstep_steps_ == 0; }
   void onDriveCommand(const ssma_msgs::DriveCommand::ConstPtr& msg);
   void onTwist(const geometry_msgs::Twist::ConstPtr& msg);
+  /// Service thread: hands the request to the sim's thread and waits for it to be done.
   bool onReset(ssma_msgs::ResetVehicle::Request& req, ssma_msgs::ResetVehicle::Response& res);
+  /// Sim thread: performs the resets that are due now (in lockstep, those whose tick's
+  /// command acts now; unstamped ones at once).
+  void serviceResets();
   ros::Time now() const { return ros::Time(sim_->time()); }
   double wallSeconds() const;
 
@@ -69,6 +77,21 @@ class SimNode {
   ros::Publisher terrain_pub_, terrain_type_pub_, terrain_display_pub_, marker_pub_, diag_pub_;
   ros::Subscriber drive_sub_, twist_sub_;
   ros::ServiceServer reset_srv_;
+  // Resets are requested on a thread of their own and performed by the sim's thread at the
+  // instant they belong to, so that when a reset happens does not depend on when it arrived.
+  struct ResetRequest {
+    const ssma_msgs::ResetVehicle::Request* req;
+    ssma_msgs::ResetVehicle::Response* res;
+    double acts_at;  //!< s of sim time; < 0: at once
+    bool done = false;
+  };
+  ros::CallbackQueue reset_queue_;
+  std::unique_ptr<ros::AsyncSpinner> reset_spinner_;
+  std::mutex reset_mutex_;
+  std::condition_variable reset_done_;
+  std::vector<ResetRequest*> reset_requests_;
+  uint64_t late_resets_ = 0;  //!< stamped resets that arrived after their instant
+  bool stopping_ = false;     //!< the run has ended: waiting resets fail
   tf2_ros::TransformBroadcaster tf_;
   tf2_ros::StaticTransformBroadcaster static_tf_;
   std::chrono::steady_clock::time_point wall_start_;
