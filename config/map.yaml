@@ -47,6 +47,10 @@ acknowledge: false              # publish ~inputs_processed after every input (s
 sensor_frame: ""                # frame of the cloud's sensor origin ("": the cloud's own frame)
 map_path: ""                    # base name for ~save_map ("": $ROS_HOME/ssma_map)
 load_path: ""                   # .ot loaded at start ("": start empty); a corrupt file stops the node
+resume: false                   # without load_path: load map_path.ot at start when it exists (a respawned node)
+autosave_period: 0.0            # s of ROS time between automatic ~save_map of a changed map (0: off)
+max_stamp_age: 5.0              # s an input's stamp may lag behind ROS time, else skipped ("stale stamp")
+max_stamp_lead: 1.0             # s it may run ahead of ROS time, else skipped ("future stamp")
 visual:                         # geometry of /mobility/visual_probs (see src/ssma_map/README.md)
   resolution: 0.05              # m per pixel
   x_min: 2.0                    # m, near edge in the BEV frame

@@ -341,10 +341,12 @@ class SslNodeTest(unittest.TestCase):
     def test_5_load_restores_a_checkpoint(self):
         image = self.last_image
         self.assertIsNotNone(image)
-        stamp = [rospy.Time(5000, 0)]
+        # The drive has ended: ROS time stands still. Stamps a little after it, within the
+        # node's ~max_stamp_lead, tell the test's images apart.
+        stamp = [rospy.Time.now()]
 
         def published_by_the_node():
-            stamp[0] += rospy.Duration(1.0)
+            stamp[0] += rospy.Duration(0.01)
             msg = Image(
                 header=image.header,
                 height=image.height,

@@ -113,15 +113,15 @@ class VisualNodeTest(unittest.TestCase):
         tf2_ros.StaticTransformBroadcaster().sendTransform(camera_tf())
         info = CameraInfo(width=W, height=H, K=[F, 0, W / 2, 0, F, H / 2, 0, 0, 1])
         info.header.frame_id = "camera_optical_frame"
-        stamp = rospy.Time(1234, 500000000)
         end = rospy.get_time() + 30.0
         out = None
         while out is None and rospy.get_time() < end:
             info.header.stamp = rospy.Time.now()
             self.info_pub.publish(info)
             rospy.sleep(0.2)
+            stamp = rospy.Time.now()  # within the node's ~max_stamp_age / ~max_stamp_lead of its clock
             self.image_pub.publish(image_msg(stamp))
-            out = self.visual.wait(lambda m: m.header.stamp == stamp, 1.0)
+            out = self.visual.wait(lambda m, s=stamp: m.header.stamp == s, 1.0)
         self.assertIsNotNone(out, f"no /mobility/visual for the image; diagnostics {self.counts()}")
         self.assertEqual((out.height, out.width, out.encoding, out.header.frame_id), (64, 64, "mono8", "base_link"))
         classes = np.frombuffer(out.data, np.uint8).reshape(64, 64)
@@ -165,7 +165,7 @@ class VisualNodeTest(unittest.TestCase):
             lambda m: int({kv.key: kv.value for s in m.status for kv in s.values}.get("empty_image", "0")) >= 1, 10.0
         )
         self.assertIsNotNone(got, self.counts())
-        stamp = rospy.Time(2000, 0)
+        stamp = rospy.Time.now()
         self.image_pub.publish(image_msg(stamp, encoding="bgr8", seed=2))
         self.assertIsNotNone(self.visual.wait(lambda m: m.header.stamp == stamp, 10.0), self.counts())
         self.assertIsNone(self.node.poll())

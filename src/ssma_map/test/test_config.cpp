@@ -17,8 +17,10 @@ std::string errorOf(const std::string& yaml, const std::set<std::string>& other 
 }  // namespace
 
 TEST(MapConfig, RepositoryFileLoads) {
-  const std::set<std::string> node_keys = {"map_frame", "publish_rate", "tf_timeout", "sensor_frame", "map_path",
-                                           "load_path", "visual",       "topics",     "markers"};
+  // map_node's own keys (src/ros/map_ros_config.cpp nodeConfigKeys; the core does not link the node).
+  const std::set<std::string> node_keys = {
+      "map_frame",       "publish_rate", "tf_timeout",    "sensor_frame",   "map_path", "load_path",  "resume",
+      "autosave_period", "visual",       "max_stamp_age", "max_stamp_lead", "markers",  "acknowledge"};
   MapConfig c;
   ASSERT_NO_THROW(c = loadMapConfigFile(std::string(SSMA_CONFIG_DIR) + "/map.yaml", node_keys));
   EXPECT_DOUBLE_EQ(c.resolution, 0.1);

@@ -14,8 +14,18 @@ of sim time) is served by the odometry sample that is the newest state at t
 ``/sim/lockstep`` is then the control period) the sim waits at t for that command, and the
 drive is the same on any load. Once subscribed (and holding the obstacle grid), the node
 sends one ready message, a hold command stamped 0, that starts a simulator in lockstep.
+
+Faults, counted by name on diagnostics: odometry with a NaN/inf pose or twist
+(``dropped_nan_odometry``) is not given to the driver, but the ticks it serves still get
+their command, a hold (speed 0, wheels straight), so that a simulator in lockstep is not
+left waiting; odometry stamped before the previous sample (``time_jumped_back``: a looped
+bag, a restarted simulator) starts the driver over; a terrain grid that does not hold its
+width x height cells or is rotated is ignored (``dropped_bad_terrain_grid``); without a grid
+the driver drives without obstacle avoidance (``obstacle_grid`` "missing", else the number
+of obstacle cells, "off" without ~avoid_obstacles) and takes one that comes later.
 """
 
+import collections
 import dataclasses
 import math
 import sys
@@ -69,6 +79,9 @@ class DriverNode:
         self._diag_pub = rospy.Publisher("diagnostics", DiagnosticArray, queue_size=10)
         self._reset = rospy.ServiceProxy("sim/reset_vehicle", ResetVehicle)
         self._obstacles = None
+        self._obstacle_cells = None  # of the grid in use; None: no grid yet
+        self._faults = collections.Counter()
+        self._state = DriverState.DRIVE  # of the driver's last step
         self._have_grid = threading.Event()
         # Every sample: each control tick needs the one that was the newest state at it.
         self._odom_sub = rospy.Subscriber(
@@ -81,12 +94,14 @@ class DriverNode:
         info = msg.info
         data = np.asarray(msg.data, dtype=np.int16)
         if info.width == 0 or info.height == 0 or data.size != info.width * info.height:
+            self._faults["dropped_bad_terrain_grid"] += 1
             rospy.logerr(
                 "driver: ground_truth/terrain: %d cells for %dx%d: ignored", data.size, info.width, info.height
             )
             return
         q = info.origin.orientation
         if abs(q.z) > 1e-6 or abs(q.x) > 1e-6 or abs(q.y) > 1e-6:
+            self._faults["dropped_bad_terrain_grid"] += 1
             rospy.logerr("driver: ground_truth/terrain: rotated grids are not supported: ignored")
             return
         self._obstacles = ObstacleGrid(
@@ -98,8 +113,9 @@ class DriverNode:
         if self._ready.is_set():
             rospy.logwarn("driver: a new obstacle grid while driving (this run will not repeat exactly)")
         self._driver.set_obstacles(self._obstacles)
+        self._obstacle_cells = int((data == 100).sum())
         self._have_grid.set()
-        rospy.loginfo("driver: steering around %d obstacle cells", int((data == 100).sum()))
+        rospy.loginfo("driver: steering around %d obstacle cells", self._obstacle_cells)
 
     def start(self, connect_timeout: float) -> None:
         """Waits (wall time) for the obstacle grid and the simulator's connections, then
@@ -120,13 +136,19 @@ class DriverNode:
     def _on_odom(self, msg: Odometry) -> None:
         if not self._ready.is_set():
             return
+        p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
+        finite = all(math.isfinite(x) for x in (p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x))
+        if not finite:
+            self._faults["dropped_nan_odometry"] += 1
+            rospy.logwarn_throttle(5.0, "driver: odometry with NaN/inf pose or twist: holding the vehicle")
         try:
             ticks = self._ticks.due(msg.header.stamp.to_sec())
         except TimeMovedBackwards as error:
+            self._faults["time_jumped_back"] += 1
             self._start_over(str(error))
             ticks = self._ticks.due(msg.header.stamp.to_sec())
         for tick in ticks:
-            self._tick(rospy.Time.from_sec(tick), msg)
+            self._tick(rospy.Time.from_sec(tick), msg if finite else None)
 
     def _start_over(self, why: str) -> None:
         rospy.logwarn("driver: sim time jumped back (%s): the driver starts over", why)
@@ -149,35 +171,41 @@ class DriverNode:
         msg.header.frame_id = "base_link"
         return msg
 
-    def _tick(self, now: rospy.Time, odom: Odometry) -> None:
-        p, q = odom.pose.pose.position, odom.pose.pose.orientation
-        yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-        out = self._driver.step(now.to_sec(), p.x, p.y, yaw, odom.twist.twist.linear.x)
-        if out.want_reset:
-            self._reset_vehicle(now)
-        self._cmd_pub.publish(self._command(out.command, now))
+    def _tick(self, now: rospy.Time, odom: Odometry | None) -> None:
+        """The command of tick ``now`` from ``odom``; a hold without (its odometry was not finite)."""
+        if odom is None:
+            self._cmd_pub.publish(self._command(DriveCommand(mode=DriveMode.SPEED), now))
+            goal = None
+        else:
+            p, q = odom.pose.pose.position, odom.pose.pose.orientation
+            yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+            out = self._driver.step(now.to_sec(), p.x, p.y, yaw, odom.twist.twist.linear.x)
+            if out.want_reset:
+                self._reset_vehicle(now)
+            self._cmd_pub.publish(self._command(out.command, now))
+            goal, self._state = out.goal, out.state
         # Re-sent each second so that a late rviz or rosbag still sees the goal.
-        if out.goal is not None and (out.goal != self._last_goal or now.to_sec() - self._last_goal_stamp >= 1.0):
-            goal = PointStamped()
-            goal.header.stamp = now
-            goal.header.frame_id = "map"
-            goal.point.x, goal.point.y = out.goal
-            self._goal_pub.publish(goal)
-            self._last_goal, self._last_goal_stamp = out.goal, now.to_sec()
+        if goal is not None and (goal != self._last_goal or now.to_sec() - self._last_goal_stamp >= 1.0):
+            msg = PointStamped()
+            msg.header.stamp = now
+            msg.header.frame_id = "map"
+            msg.point.x, msg.point.y = goal
+            self._goal_pub.publish(msg)
+            self._last_goal, self._last_goal_stamp = goal, now.to_sec()
         if now.to_sec() - self._last_diagnostics >= 1.0:
-            self._publish_diagnostics(now, out.state)
+            self._publish_diagnostics(now, self._state, holding=odom is None)
             self._last_diagnostics = now.to_sec()
 
     def _reset_vehicle(self, now: rospy.Time) -> None:
-        # A simulator in lockstep is waiting at ``now`` for this tick's command: the reset
-        # happens at that instant, before the command.
+        # Stamped with the tick: a simulator in lockstep resets the vehicle when this tick's
+        # command acts (a period on), just before it, and answers then.
         rospy.logwarn(
             "driver: gave up %d times in a row: resetting the vehicle",
             self._driver_config.resets_after_giveups,
         )
         try:
             self._reset.wait_for_service(timeout=self._config.reset_timeout)
-            response = self._reset(random=True, x=0.0, y=0.0, yaw=0.0)
+            response = self._reset(random=True, x=0.0, y=0.0, yaw=0.0, stamp=now)
             success, message = response.success, response.message
         except (rospy.ROSException, rospy.ServiceException) as error:
             success, message = False, str(error)
@@ -187,12 +215,19 @@ class DriverNode:
             rospy.logerr("driver: sim/reset_vehicle failed: %s", message)
         self._driver.on_reset(now.to_sec(), success)
 
-    def _publish_diagnostics(self, now: rospy.Time, state: DriverState) -> None:
+    def _publish_diagnostics(self, now: rospy.Time, state: DriverState, holding: bool) -> None:
         stats = dataclasses.asdict(self._driver.stats)
-        status = DiagnosticStatus(name="driver", hardware_id="ssma_sim", message=state.value)
-        status.level = DiagnosticStatus.OK if state is DriverState.DRIVE else DiagnosticStatus.WARN
+        message = "HOLD: odometry not finite" if holding else state.value
+        status = DiagnosticStatus(name="driver", hardware_id="ssma_sim", message=message)
+        grid = "off" if not self._config.avoid_obstacles else "missing"
+        grid = grid if self._obstacle_cells is None else str(self._obstacle_cells)
+        ok = state is DriverState.DRIVE and not holding and grid != "missing"
+        status.level = DiagnosticStatus.OK if ok else DiagnosticStatus.WARN
         status.values = [KeyValue(key="state", value=state.value)]
         status.values += [KeyValue(key=k, value=str(v)) for k, v in stats.items()]
+        status.values.append(KeyValue(key="obstacle_grid", value=grid))
+        for key in ("dropped_nan_odometry", "time_jumped_back", "dropped_bad_terrain_grid"):
+            status.values.append(KeyValue(key=key, value=str(self._faults[key])))
         array = DiagnosticArray(status=[status])
         array.header.stamp = now
         self._diag_pub.publish(array)

@@ -7,6 +7,7 @@
 #include <visualization_msgs/MarkerArray.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -37,6 +38,13 @@ diagnostic_msgs::KeyValue kv(const std::string& key, double value) {
   return k;
 }
 
+bool finite(const geometry_msgs::Pose& p) {
+  const auto& x = p.position;
+  const auto& q = p.orientation;
+  return std::isfinite(x.x) && std::isfinite(x.y) && std::isfinite(x.z) && std::isfinite(q.x) && std::isfinite(q.y) &&
+         std::isfinite(q.z) && std::isfinite(q.w);
+}
+
 }  // namespace
 
 MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_buffer_) {
@@ -52,7 +60,10 @@ MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_bu
     const MapStats st = map_.stats();
     ROS_INFO("map: loaded %s: %zu nodes, %.1f m^2 with classes", cfg_.load_path.c_str(), st.nodes, st.explored_area_m2);
     dirty_ = true;
+  } else if (cfg_.resume) {
+    resume();
   }
+  last_now_ = ros::Time::now();
   grid_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/grid", 1, true);
   cost_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/costmap", 1, true);
   marker_pub_ = nh.advertise<visualization_msgs::MarkerArray>("mobility/markers", 1, true);
@@ -67,8 +78,64 @@ MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_bu
     if (dirty_) publishProducts();
   });
   diag_timer_ = nh.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) { publishDiagnostics(); });
+  if (cfg_.autosave_period > 0)
+    autosave_timer_ =
+        nh.createTimer(ros::Duration(cfg_.autosave_period), [this](const ros::TimerEvent&) { autosave(); });
   ROS_INFO("map: %.2f m voxels, grid %.2f m in '%s'", config.resolution, config.grid.resolution,
            cfg_.map_frame.c_str());
+}
+
+void MapNode::resume() {
+  const std::string path = mapBase() + ".ot";
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    ROS_INFO("map: resume: no %s yet, starting empty", path.c_str());
+    return;
+  }
+  std::string error;
+  if (!map_.load(path, &error)) throw std::runtime_error("refusing map file to resume: " + error);
+  const MapStats st = map_.stats();
+  ROS_INFO("map: resumed from %s: %zu nodes, %.1f m^2 with classes", path.c_str(), st.nodes, st.explored_area_m2);
+  resumed_from_ = path;
+  dirty_ = true;
+}
+
+void MapNode::autosave() {
+  if (!unsaved_) return;
+  std_srvs::Trigger::Request req;
+  std_srvs::Trigger::Response res;
+  onSave(req, res);  // logs what it wrote, or why it failed
+  if (!res.success) return;
+  unsaved_ = false;
+  ++autosaves_;
+}
+
+ros::Time MapNode::now() {
+  const ros::Time t = ros::Time::now();
+  if (t < last_now_) {
+    ++time_jumps_;
+    ROS_WARN("map: ROS time went back %.3f s (a looped bag, a restarted simulator); the map is kept",
+             (last_now_ - t).toSec());
+  }
+  last_now_ = t;
+  return t;
+}
+
+bool MapNode::stampOk(const ros::Time& stamp, InputCount* count, const char* input) {
+  const double age = (now() - stamp).toSec();
+  if (age > cfg_.max_stamp_age) {
+    ++count->stale;
+    ROS_WARN_THROTTLE(5.0, "map: %s skipped: stamped %.3f s, %.3f s before ROS time (max_stamp_age %.3g s)", input,
+                      stamp.toSec(), age, cfg_.max_stamp_age);
+    return false;
+  }
+  if (-age > cfg_.max_stamp_lead) {
+    ++count->future;
+    ROS_WARN_THROTTLE(5.0, "map: %s skipped: stamped %.3f s, %.3f s after ROS time (max_stamp_lead %.3g s)", input,
+                      stamp.toSec(), -age, cfg_.max_stamp_lead);
+    return false;
+  }
+  return true;
 }
 
 bool MapNode::lookup(const std::string& frame, const ros::Time& stamp, Eigen::Isometry3d* out, InputCount* count,
@@ -105,6 +172,14 @@ void MapNode::onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg) {
     ROS_WARN_THROTTLE(5.0, "map: MobilityEstimate without header.frame_id skipped");
     return;
   }
+  bool ok = finite(msg->pose);
+  for (const float p : msg->probabilities) ok = ok && std::isfinite(p);
+  if (!ok) {
+    ++proprio_.nan;
+    ROS_WARN_THROTTLE(5.0, "map: MobilityEstimate with NaN/inf probabilities or pose skipped");
+    return;
+  }
+  if (!stampOk(msg->header.stamp, &proprio_, "MobilityEstimate")) return;
   Eigen::Isometry3d frame_in_map;
   if (!lookup(msg->header.frame_id, msg->header.stamp, &frame_in_map, &proprio_, "MobilityEstimate")) return;
   const std::array<float, 3> p = {msg->probabilities[0], msg->probabilities[1], msg->probabilities[2]};
@@ -113,7 +188,7 @@ void MapNode::onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg) {
     return;
   }
   ++proprio_.used;
-  dirty_ = true;
+  dirty_ = unsaved_ = true;
 }
 
 void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
@@ -127,6 +202,7 @@ void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
                       msg->encoding.c_str());
     return;
   }
+  if (!stampOk(msg->header.stamp, &visual_, "visual frame")) return;
   Eigen::Isometry3d bev_in_map;
   if (!lookup(msg->header.frame_id, msg->header.stamp, &bev_in_map, &visual_, "visual frame")) return;
   // Rows are copied into a packed float buffer (the message may pad its rows, and its bytes
@@ -145,7 +221,7 @@ void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
   bev.probs = probs.data();
   map_.addVisual(bev_in_map, bev);
   ++visual_.used;
-  dirty_ = true;
+  dirty_ = unsaved_ = true;
 }
 
 void MapNode::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg) {
@@ -165,6 +241,7 @@ void MapNode::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg) {
     ROS_WARN_THROTTLE(5.0, "map: PointCloud2 skipped: need little-endian float32 x, y, z in a row and a frame id");
     return;
   }
+  if (!stampOk(msg->header.stamp, &cloud_, "point cloud")) return;
   Eigen::Isometry3d cloud_in_map, sensor_in_map;
   if (!lookup(msg->header.frame_id, msg->header.stamp, &cloud_in_map, &cloud_, "point cloud")) return;
   sensor_in_map = cloud_in_map;
@@ -186,7 +263,7 @@ void MapNode::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg) {
   points_ += st.points - st.dropped_nonfinite;
   nonfinite_points_ += st.dropped_nonfinite;
   ++cloud_.used;
-  dirty_ = true;
+  dirty_ = unsaved_ = true;
 }
 
 void MapNode::publishProducts() {
@@ -251,22 +328,47 @@ void MapNode::publishDiagnostics() {
   diagnostic_msgs::DiagnosticStatus s;
   s.name = ros::this_node::getName() + ": inputs";
   s.hardware_id = "ssma_map";
-  const uint64_t no_tf = proprio_.no_transform + visual_.no_transform + cloud_.no_transform;
-  const uint64_t bad = proprio_.malformed + visual_.malformed + cloud_.malformed;
-  s.level =
-      no_tf > last_no_transform_ ? diagnostic_msgs::DiagnosticStatus::WARN : diagnostic_msgs::DiagnosticStatus::OK;
-  s.message = no_tf > last_no_transform_ ? "inputs skipped: transform not available" : "ok";
-  last_no_transform_ = no_tf;
-  for (const auto& [name, c] :
-       {std::pair<const char*, const InputCount*>{"proprio", &proprio_}, {"visual", &visual_}, {"cloud", &cloud_}}) {
-    const std::string p(name);
+  now();  // a jump back is counted even while no input arrives
+  const InputCount* inputs[] = {&proprio_, &visual_, &cloud_};
+  InputCount all;
+  for (const InputCount* c : inputs) {
+    all.no_transform += c->no_transform, all.malformed += c->malformed, all.nan += c->nan;
+    all.stale += c->stale, all.future += c->future;
+  }
+  const bool warn = all.skipped() > last_skipped_ || time_jumps_ > last_time_jumps_;
+  s.level = warn ? diagnostic_msgs::DiagnosticStatus::WARN : diagnostic_msgs::DiagnosticStatus::OK;
+  if (all.no_transform > last_no_transform_)
+    s.message = "inputs skipped: transform not available";
+  else if (all.skipped() > last_skipped_)
+    s.message = "inputs skipped (see the counts)";
+  else
+    s.message = time_jumps_ > last_time_jumps_ ? "ROS time went back" : "ok";
+  last_no_transform_ = all.no_transform, last_skipped_ = all.skipped(), last_time_jumps_ = time_jumps_;
+  const char* names[] = {"proprio", "visual", "cloud"};
+  for (int i = 0; i < 3; ++i) {
+    const std::string p(names[i]);
+    const InputCount* c = inputs[i];
     s.values.push_back(kv(p + " received", c->received));
     s.values.push_back(kv(p + " used", c->used));
     s.values.push_back(kv(p + " skipped no transform", c->no_transform));
     s.values.push_back(kv(p + " skipped malformed", c->malformed));
+    s.values.push_back(kv(p + " skipped nan", c->nan));
+    s.values.push_back(kv(p + " skipped stale stamp", c->stale));
+    s.values.push_back(kv(p + " skipped future stamp", c->future));
   }
-  s.values.push_back(kv("skipped no transform", no_tf));
-  s.values.push_back(kv("skipped malformed", bad));
+  s.values.push_back(kv("skipped no transform", all.no_transform));
+  s.values.push_back(kv("skipped malformed", all.malformed));
+  s.values.push_back(kv("skipped nan", all.nan));
+  s.values.push_back(kv("skipped stale stamp", all.stale));
+  s.values.push_back(kv("skipped future stamp", all.future));
+  s.values.push_back(kv("time jumped back", time_jumps_));
+  s.values.push_back(kv("max stamp age s", cfg_.max_stamp_age));
+  s.values.push_back(kv("max stamp lead s", cfg_.max_stamp_lead));
+  s.values.push_back(kv("autosaves", autosaves_));
+  diagnostic_msgs::KeyValue resumed;
+  resumed.key = "resumed from";
+  resumed.value = resumed_from_;
+  s.values.push_back(resumed);
   s.values.push_back(kv("points inserted", points_));
   s.values.push_back(kv("points dropped non-finite", nonfinite_points_));
   s.values.push_back(kv("points per second", cloud_seconds_ > 0 ? points_ / cloud_seconds_ : 0.0));
@@ -317,6 +419,7 @@ bool MapNode::onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& r
 
 bool MapNode::onClear(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
   map_.clear();
+  unsaved_ = true;    // an autosave then holds the empty map, which a respawned node resumes
   publishProducts();  // empty grids tell consumers the old ones are gone
   res.success = true;
   res.message = "map cleared";

@@ -13,9 +13,13 @@
 //   mobility/grid          nav_msgs/OccupancyGrid: class id 0 low, 1 medium, 2 high, -1 unexplored
 //   mobility/costmap       nav_msgs/OccupancyGrid: 0-100, -1 unexplored
 //   mobility/markers       visualization_msgs/MarkerArray: CUBE_LISTs red low, yellow medium, green high
-//   /diagnostics           counts of inputs used and skipped (no transform, malformed)
+//   /diagnostics           counts of inputs used and skipped, by reason: no transform, malformed,
+//                          NaN/inf (an estimate's probabilities or pose), a stamp more than
+//                          max_stamp_age behind or max_stamp_lead ahead of ROS time; ROS time
+//                          going back ("time jumped back": counted, the map is kept)
 //   ~inputs_processed      std_msgs/UInt64 after every input, with ~acknowledge (for a lockstep player)
-// Services: ~save_map, ~clear_map (std_srvs/Trigger).
+// Services: ~save_map, ~clear_map (std_srvs/Trigger); autosave every autosave_period s, and
+// with `resume` the last save is loaded at start (NodeConfig).
 #pragma once
 
 #include <diagnostic_msgs/DiagnosticArray.h>
@@ -37,8 +41,9 @@ namespace ssma_map {
 
 class MapNode {
  public:
-  /// Reads and validates the private parameters and loads `load_path` if set. Throws
-  /// ConfigError naming a bad key, std::runtime_error when the map file is refused.
+  /// Reads and validates the private parameters and loads `load_path` if set (or, with
+  /// `resume`, `map_path`.ot if it exists). Throws ConfigError naming a bad key,
+  /// std::runtime_error when the map file is refused.
   MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh);
 
  private:
@@ -48,6 +53,10 @@ class MapNode {
     uint64_t used = 0;
     uint64_t no_transform = 0;  //!< skipped: the transform was not available in time
     uint64_t malformed = 0;     //!< skipped: bad encoding, empty frame id, invalid values
+    uint64_t nan = 0;           //!< skipped: NaN/inf probabilities or pose (proprio)
+    uint64_t stale = 0;         //!< skipped: stamped more than max_stamp_age before ROS time
+    uint64_t future = 0;        //!< skipped: stamped more than max_stamp_lead after ROS time
+    uint64_t skipped() const { return no_transform + malformed + nan + stale + future; }
   };
 
   void onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg);
@@ -58,6 +67,13 @@ class MapNode {
   void publishProducts();
   void publishMarkers();
   void publishDiagnostics();
+  /// false (counted in `count`) when `stamp` is too far from ROS time (NodeConfig::max_stamp_*).
+  bool stampOk(const ros::Time& stamp, InputCount* count, const char* input);
+  /// ROS time, counting a jump back since the previous reading.
+  ros::Time now();
+  /// Loads `map_path`.ot when it exists (NodeConfig::resume); std::runtime_error when it is refused.
+  void resume();
+  void autosave();
   /// map <- frame at stamp; false (and counted in `count`) when it is not available in time.
   bool lookup(const std::string& frame, const ros::Time& stamp, Eigen::Isometry3d* out, InputCount* count,
               const char* input);
@@ -76,9 +92,13 @@ class MapNode {
     ~Acknowledge();
   };
   ros::ServiceServer save_srv_, clear_srv_;
-  ros::Timer publish_timer_, diag_timer_;
+  ros::Timer publish_timer_, diag_timer_, autosave_timer_;
   InputCount proprio_, visual_, cloud_;
-  uint64_t points_ = 0, nonfinite_points_ = 0, last_no_transform_ = 0;
+  uint64_t points_ = 0, nonfinite_points_ = 0, last_no_transform_ = 0, last_skipped_ = 0;
+  uint64_t time_jumps_ = 0, last_time_jumps_ = 0, autosaves_ = 0;
+  bool unsaved_ = false;  //!< the map changed since the last autosave
+  ros::Time last_now_;
+  std::string resumed_from_;  //!< the file loaded by resume ("": none)
   double cloud_seconds_ = 0.0;
   bool dirty_ = false;  //!< the map changed since the products were last published
   std::vector<uint8_t> scratch_;

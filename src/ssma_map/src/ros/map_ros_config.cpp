@@ -5,8 +5,9 @@
 namespace ssma_map {
 
 const std::set<std::string>& nodeConfigKeys() {
-  static const std::set<std::string> keys = {"map_frame", "publish_rate", "tf_timeout", "sensor_frame",
-                                             "map_path",  "load_path",    "visual",     "markers", "acknowledge"};
+  static const std::set<std::string> keys = {
+      "map_frame",       "publish_rate",  "tf_timeout",     "sensor_frame", "map_path", "load_path",  "resume",
+      "autosave_period", "max_stamp_age", "max_stamp_lead", "visual",       "markers",  "acknowledge"};
   return keys;
 }
 
@@ -19,6 +20,10 @@ NodeConfig loadNodeConfig(const YAML::Node& root) {
   top.string("sensor_frame", &c.sensor_frame);
   top.string("map_path", &c.map_path);
   top.string("load_path", &c.load_path);
+  top.boolean("resume", &c.resume);
+  top.number("autosave_period", &c.autosave_period, 0.0, 1e6);
+  top.number("max_stamp_age", &c.max_stamp_age, 1e-3, 1e6);
+  top.number("max_stamp_lead", &c.max_stamp_lead, 1e-3, 1e6);
   top.boolean("acknowledge", &c.acknowledge);
   YamlReader v(top.child("visual"), "visual");
   v.number("resolution", &c.visual_resolution, 1e-3, 10.0);

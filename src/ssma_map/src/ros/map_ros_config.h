@@ -17,6 +17,19 @@ struct NodeConfig {
   std::string sensor_frame;       //!< frame whose origin is the rays' origin ("": the cloud's frame)
   std::string map_path;           //!< base name of ~save_map files ("": $ROS_HOME/ssma_map)
   std::string load_path;          //!< .ot file loaded at start ("": none)
+  /// With load_path empty, load `map_path`.ot at start when it exists, so that a node
+  /// respawned after a crash goes on from its last save (~save_map or autosave). Off by
+  /// default: a map_node started afresh into a folder of an earlier run (ssma map-eval's
+  /// out_dir) must not take that run's map. A file that is refused stops the node, as with
+  /// load_path, rather than be overwritten by the next save.
+  bool resume = false;
+  double autosave_period = 0.0;  //!< s of ROS time between automatic ~save_map of a changed map (0: off)
+  /// s an input's stamp may lag behind ROS time (older: skipped "stale stamp") and run ahead
+  /// of it ("future stamp"). The same limits as the learning nodes'; the decision is
+  /// written at ssma_learning.stamp_guard.StampLimits: 5 s is more than any queue holds under
+  /// load and half of tf2's 10 s cache, 1 s ten times the lag of a loaded /clock subscriber.
+  double max_stamp_age = 5.0;
+  double max_stamp_lead = 1.0;  //!< s
   /// Publish ~inputs_processed (std_msgs/UInt64: inputs handled so far, used or skipped)
   /// after every input, so that a player in lockstep (ssma map-eval) sends the next one only
   /// once this one is in the map: the map then does not depend on the machine's timing.

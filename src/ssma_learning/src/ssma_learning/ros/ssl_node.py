@@ -31,7 +31,18 @@ a ``FrameLabeler`` paints back into earlier BEV frames.
   the head by that file's (same extractor and grid, else refused; the optimiser starts afresh);
   ``~pause`` stops training until ``~resume``: head and replay buffer stay as they are, frames
   labeled meanwhile wait in the training queue. ``~autosave_period`` s of ROS time between
-  automatic saves (0: off).
+  automatic saves (0: off). With ``~resume`` (default true) and an explicit
+  ``~checkpoint_path``, a node that starts where that file exists loads its head first (as
+  ``~load``; logged, and ``resumed_from``/``resumed_steps`` on /diagnostics): a node respawned
+  after a crash goes on from its last save. A file that does not fit (another extractor or
+  grid, a broken file) stops the node with the reason rather than be overwritten by the next
+  save: move it, or set ``~resume`` false.
+- Faults, counted by name on /diagnostics: images as visual_node (``wrong_encoding``,
+  ``bad_layout``, ``stale_stamp``, ``future_stamp``, ...), estimates as above and stamped
+  outside ``~max_stamp_age``/``~max_stamp_lead`` of the clock (``estimate_stale_stamp``,
+  ``estimate_future_stamp``; ``StampLimits``); ``time_jumped_back`` counts the clock going back,
+  after which the frames and estimates waiting for labels are retired and the pose history
+  starts afresh.
 
 Parameters: ``~extractor`` (required), the fields of ``SslNodeConfig`` by name, ``~bev/*`` and
 ``~ground_z`` as visual_node, ``~ssl/*`` (``SslConfig``) and ``~projection/*``
@@ -63,15 +74,18 @@ from std_srvs.srv import Trigger, TriggerResponse
 from ssma_learning.config import ConfigError, from_mapping
 from ssma_learning.label_projection import FrameLabeler, PoseHistory, ProjectionConfig
 from ssma_learning.ros.ssl_command import FrameSelector, pose_of
-from ssma_learning.ros.visual_node import SKIP_REASONS, ParamError, VisualNode, bev_config_from_params
+from ssma_learning.ros.visual_node import SKIP_REASONS, ParamError, VisualNode, bev_config_from_params, rgb_of
 from ssma_learning.seg_train import SegCheckpointError, load_segmenter
 from ssma_learning.segmentation import CLASS_NAMES, MIRROR_AVERAGE
 from ssma_learning.ssl import SelfSupervisedTrainer, SslConfig
+from ssma_learning.stamp_guard import StampLimits
 from ssma_msgs.msg import MobilityEstimate
 
 #: frames and estimates held while the pose at their stamp is not known yet (~10 s of both at 10 Hz)
 MAX_WAITING_EVENTS = 200
 ESTIMATE_REASONS = ("nan_estimate", "bad_probabilities", "bad_label", "bad_window")
+#: estimates refused for their stamp (StampGuard's reasons, prefixed)
+ESTIMATE_STAMP_REASONS = ("estimate_no_clock", "estimate_stale_stamp", "estimate_future_stamp")
 _FRAME, _ESTIMATE = 0, 1
 
 
@@ -82,6 +96,9 @@ class SslNodeConfig:
     extractor: str = ""  #: train-cnn checkpoint whose feature blocks are frozen (required)
     checkpoint_path: str = ""  #: where ~save, ~load and autosave go ("": $ROS_HOME/ssl_node.pt)
     autosave_period: float = 0.0  #: s of ROS time between automatic saves (0: off)
+    #: load checkpoint_path at start when it exists (a respawned node goes on from its last
+    #: save); only an explicit checkpoint_path, not the $ROS_HOME default another run may have left
+    resume: bool = True
     map_frame: str = "map"  #: the pose history's fixed frame
     base_frame: str = "base_link"  #: the vehicle's frame, and the frame of the BEV outputs
     pose_rate: float = 50.0  #: Hz of ROS time at which TF map_frame -> base_frame is sampled
@@ -95,8 +112,11 @@ class SslNodeConfig:
     train_budget: float = 0.5  #: share of one core the training thread may use (CPU time)
     train_queue: int = 32  #: labeled frames waiting for training at most (frames retire in bursts)
     mirror_average: bool = MIRROR_AVERAGE  #: as visual_node's ~mirror_average
+    max_stamp_age: float = StampLimits.max_stamp_age  #: s; older images and estimates are dropped
+    max_stamp_lead: float = StampLimits.max_stamp_lead  #: s; so are those stamped this far ahead
 
     def __post_init__(self):
+        StampLimits(self.max_stamp_age, self.max_stamp_lead)  # ValueError names the field
         for name in ("pose_rate", "max_pose_gap", "spacing", "turn", "max_window", "autosave_period", "ground_z"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
@@ -135,13 +155,6 @@ def estimate_problem(msg: MobilityEstimate, num_classes: int, max_window: float)
     if msg.header.stamp.is_zero() or not 0 <= msg.window_end - msg.window_start <= max_window:
         return "bad_window"
     return None
-
-
-def rgb_of(msg: Image) -> np.ndarray:
-    """The RGB array of an rgb8/bgr8 image that visual_node's checks accepted."""
-    img = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.step)[:, : msg.width * 3]
-    img = img.reshape(msg.height, msg.width, 3)
-    return np.ascontiguousarray(img[..., ::-1] if msg.encoding == "bgr8" else img)
 
 
 class SslNode(VisualNode):
@@ -190,11 +203,11 @@ class SslNode(VisualNode):
         self.paused = False
         self.loss, self.update_ms, self.train_cpu_s, self.autosaves = None, 0.0, 0.0, 0
         self.stats = collections.Counter()
-        # What VisualNode's camera handling reads.
-        self.projector = self.projector_key = None
-        self.info_seen = False
-        self.counts = {"received": 0, "published": 0, **{k: 0 for k in SKIP_REASONS}}
-        self.infer_ms = 0.0
+        self.resumed_from, self.resumed_steps = "", None
+        if cfg.resume and cfg.checkpoint_path and self.checkpoint_path.is_file():
+            self._resume()
+        self._init_camera_state(StampLimits(cfg.max_stamp_age, cfg.max_stamp_lead))
+        self._jumps_handled = 0  # the guard's jumps_back that _restart has handled
         self.tf_buffer = tf2_ros.Buffer(cache_time=rospy.Duration(30.0))
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.bev_pub = rospy.Publisher("mobility/bev", Image, queue_size=2)
@@ -222,6 +235,9 @@ class SslNode(VisualNode):
     def on_estimate(self, msg: MobilityEstimate) -> None:
         self.stats["estimates"] += 1
         reason = estimate_problem(msg, self.trainer.num_classes, self.cfg.max_window)
+        if not reason:
+            reason, _ = self.guard.check(msg.header.stamp.to_sec())
+            reason = reason and f"estimate_{reason}"
         if reason:
             self.stats[reason] += 1
             rospy.logwarn_throttle(5.0, f"ssl_node: estimate dropped ({reason})")
@@ -238,6 +254,10 @@ class SslNode(VisualNode):
                 self.stats["frames_without_pose" if kind == _FRAME else "estimates_without_pose"] += 1
 
     def sample_pose(self, _event=None) -> None:
+        self.guard.now()  # the clock going back is noticed even while no input arrives
+        if self.guard.jumps_back != self._jumps_handled:
+            self._jumps_handled = self.guard.jumps_back
+            self._restart()
         try:
             tf = self.tf_buffer.lookup_transform(self.cfg.map_frame, self.cfg.base_frame, rospy.Time(0))
         except tf2_ros.TransformException:
@@ -329,6 +349,11 @@ class SslNode(VisualNode):
             return f"saved {path}: {self.trainer.frames_seen} labeled frames, {self.trainer.steps} steps"
 
     def load(self) -> str:
+        steps = self._load().get("steps", "?")
+        return f"loaded {self.checkpoint_path} ({steps} steps when saved)"
+
+    def _load(self) -> dict:
+        """The head of ~checkpoint_path into the trainer; the file's meta."""
         loaded = load_segmenter(self.checkpoint_path)  # SegCheckpointError names the path
         if loaded.bev != self.config:
             raise SegCheckpointError(f"{self.checkpoint_path}: grid {loaded.bev} is not the node's {self.config}")
@@ -345,7 +370,7 @@ class SslNode(VisualNode):
             self.trainer.opt = torch.optim.Adam(self.trainer.head_params, lr=c.lr, weight_decay=c.weight_decay)
             self.trainer.reset_average()
             self.model = self._predictor()
-        return f"loaded {self.checkpoint_path} ({loaded.meta.get('steps', '?')} steps when saved)"
+        return loaded.meta
 
     def _on_save(self, _req) -> TriggerResponse:
         try:
@@ -371,6 +396,18 @@ class SslNode(VisualNode):
             self.train_cv.notify()
         return TriggerResponse(True, f"training resumed at {self.trainer.steps} steps")
 
+    def _resume(self) -> None:
+        """Loads ~checkpoint_path at start (a respawned node). SegCheckpointError when it does not fit."""
+        try:
+            meta = self._load()
+        except SegCheckpointError as err:
+            raise SegCheckpointError(f"cannot resume (~resume): {err}") from None
+        self.resumed_from, self.resumed_steps = str(self.checkpoint_path), meta.get("steps")
+        rospy.loginfo(
+            f"ssl_node: resumed from {self.checkpoint_path} ({self.resumed_steps} steps, saved at "
+            f"{meta.get('stamp', '?')} s of ROS time)"
+        )
+
     def autosave(self, _event=None) -> None:
         try:
             self.save()
@@ -382,7 +419,9 @@ class SslNode(VisualNode):
 
     def publish_diagnostics(self, _event=None) -> None:
         t = self.trainer
-        skipped = sum(self.counts[k] for k in SKIP_REASONS) + sum(self.stats[k] for k in ESTIMATE_REASONS)
+        skipped = sum(self.counts[k] for k in SKIP_REASONS) + sum(
+            self.stats[k] for k in (*ESTIMATE_REASONS, *ESTIMATE_STAMP_REASONS)
+        )
         status = DiagnosticStatus(name="ssma_learning: ssl_node", hardware_id="camera")
         ok = self.projector is not None and len(self.poses) > 0 and skipped == 0 and not self.paused
         status.level = DiagnosticStatus.OK if ok else DiagnosticStatus.WARN
@@ -413,8 +452,20 @@ class SslNode(VisualNode):
         }
         for name, pixels in zip(CLASS_NAMES, t.counts, strict=False):
             values[f"buffer_pixels_{name}"] = int(pixels)  # labeled pixels per class in the replay buffer
-        for k in ("estimates", *ESTIMATE_REASONS, "estimates_without_pose", "frames_without_pose"):
+        for k in (
+            "estimates",
+            *ESTIMATE_REASONS,
+            *ESTIMATE_STAMP_REASONS,
+            "estimates_without_pose",
+            "frames_without_pose",
+        ):
             values[k] = self.stats[k]
+        values["bad_camera_info"] = self.bad_camera_info
+        values["time_jumped_back"] = self.guard.jumps_back
+        values["max_stamp_age"] = f"{self.guard.limits.max_stamp_age:g}"
+        values["max_stamp_lead"] = f"{self.guard.limits.max_stamp_lead:g}"
+        values["resumed_from"] = self.resumed_from
+        values["resumed_steps"] = "" if self.resumed_steps is None else self.resumed_steps
         for k in ("dropped_behind", "pose_lookups_failed"):
             values[k] = self.stats[k]
         status.values = [KeyValue(k, str(v)) for k, v in values.items()]
@@ -425,12 +476,13 @@ class SslNode(VisualNode):
     def spin(self) -> None:
         while not rospy.is_shutdown() and rospy.Time.now().is_zero():
             rospy.rostime.wallsleep(0.05)  # wait for /clock
+        # reset=True: a rospy timer without it dies when ROS time goes back (rosbag play --loop).
         self.timers = [
-            rospy.Timer(rospy.Duration(1.0 / self.cfg.pose_rate), self.sample_pose),
-            rospy.Timer(rospy.Duration(1.0), self.publish_diagnostics),
+            rospy.Timer(rospy.Duration(1.0 / self.cfg.pose_rate), self.sample_pose, reset=True),
+            rospy.Timer(rospy.Duration(1.0), self.publish_diagnostics, reset=True),
         ]
         if self.cfg.autosave_period > 0:
-            self.timers.append(rospy.Timer(rospy.Duration(self.cfg.autosave_period), self.autosave))
+            self.timers.append(rospy.Timer(rospy.Duration(self.cfg.autosave_period), self.autosave, reset=True))
         threading.Thread(target=self._train_loop, name="ssl_train", daemon=True).start()
         rospy.spin()
 
