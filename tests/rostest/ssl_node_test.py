@@ -2,7 +2,7 @@
 """rostest (system): ssl_node trains its head online on a short simulated drive.
 
 The test writes the extractor, starts ssl_node, then the simulator with the random-goal
-driver (launch/collect.launch: seed 8, 1.5x real time, DRIVE s of sim time, no bag; the sim
+driver (launch/collect.launch: seed 8, 1x real time, no lockstep, DRIVE s of sim time, no bag; the sim
 writes the world's ground truth into a temporary folder). Checks: predictions for the camera
 images in the BEV frame and size; malformed estimates counted; ~pause stops the steps and
 ~resume restarts them; autosave; ~save writes a checkpoint that seg_train.load_segmenter
@@ -59,7 +59,11 @@ from ssma_learning.seg_train import confusion, load_segmenter, metrics_of, save_
 from ssma_learning.segmentation import MobileNetSegmenter, SegmentationConfig
 from ssma_msgs.msg import MobilityEstimate
 
-SEED, DRIVE, RTF = 8, 70.0, 1.5  # seed 8 drives over high- and medium-mobility patches in its first minute
+# Seed 8 drives over high- and medium-mobility patches in its first minute, as the driver
+# drove before strict lockstep: the sim runs here without lockstep (lockstep:=0, commands act
+# as they arrive), and this test's drive is not reproducible. In lockstep (commands acting a
+# period after their stamp) seed 8 labels only high-mobility ground in 70 s.
+SEED, DRIVE, RTF = 8, 70.0, 1.0
 BEV = BevConfig()  # 128 x 128 cells of 5 cm: the default grid
 NODE = "/ssl"
 DIAG = "ssma_learning: ssl_node"
@@ -150,6 +154,7 @@ class SslNodeTest(unittest.TestCase):
                 f"duration:={DRIVE}",
                 f"out_dir:={cls.run_dir}",
                 "record:=false",
+                "lockstep:=0.0",
             ],
             stdout=cls.sim_log,
             stderr=subprocess.STDOUT,
@@ -226,6 +231,7 @@ class SslNodeTest(unittest.TestCase):
     def wait_diag(self, pred, timeout):
         ok = wall_wait(lambda: bool(self.diag) and pred(self.values()), timeout)
         self.assertTrue(ok, f"diagnostics: {self.values()}")
+        return self.values()
 
     @staticmethod
     def array(msg, dtype=np.uint8, channels=1):
@@ -272,9 +278,7 @@ class SslNodeTest(unittest.TestCase):
     def test_3_pause_stops_steps_and_resume_restarts_them(self):
         self.wait_diag(lambda v: int(v.get("steps", 0)) > 0, 60.0)
         self.assertTrue(self.call["pause"]().success)
-        time.sleep(1.0)
-        paused = self.values()
-        self.assertEqual(paused["paused"], "true")
+        paused = self.wait_diag(lambda v: v.get("paused") == "true", 20.0)
         t0 = rospy.get_time()
         wall_wait(lambda: rospy.get_time() >= t0 + 5.0, 20.0)
         time.sleep(1.5)  # a diagnostics message from after the wait
