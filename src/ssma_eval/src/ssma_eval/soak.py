@@ -336,7 +336,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hours", type=float, default=d.hours, help=f"hours of sim time (default {d.hours:g})")
     parser.add_argument("--real-time-factor", type=float, default=d.real_time_factor, help=f"of the simulator (default {d.real_time_factor:g})")
     parser.add_argument("--seed", type=int, default=d.seed, help=f"world seed (default {d.seed})")
-    parser.add_argument("--run", type=pathlib.Path, help="scenario run with the LSTM and CNN checkpoints (default results/latest)")
+    parser.add_argument(
+        "--run",
+        dest="scenario_run",
+        type=pathlib.Path,
+        metavar="RUN",
+        help="scenario run with the LSTM and CNN checkpoints (default results/latest)",
+    )
     parser.add_argument("--out", type=pathlib.Path, help="output folder (default results/soak-<time>)")
     parser.add_argument("--sample", type=float, default=d.sample, help=f"s of sim time between samples (default {d.sample:g})")
     parser.add_argument("--window", type=float, default=d.window, help=f"s of sim time of a rate (default {d.window:g})")
@@ -359,6 +365,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"ssma soak: {error}", file=sys.stderr)
         return 2
     root = repo_root()
-    run_dir = (args.run or root / "results" / "latest").resolve()
+    run_dir = (args.scenario_run or root / "results" / "latest").resolve()
     out = args.out or root / "results" / f"soak-{time.strftime('%Y%m%d-%H%M%S')}"
     return run_soak(config, run_dir, out.resolve())
