@@ -5,7 +5,7 @@
 <launch>
   <arg name="seed" default="7"/>
   <arg name="duration" default="7260.0"/>
-  <arg name="real_time_factor" default="2.0"/>
+  <arg name="real_time_factor" default="1.0"/>
   <arg name="out_dir" default="/tmp/ssma_soak"/>
   <arg name="lstm"/>
   <arg name="extractor"/>

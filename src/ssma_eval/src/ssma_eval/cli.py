@@ -21,7 +21,7 @@ class Command:
 
 COMMANDS = (
     Command("scenario", "ssma_eval.pipeline", "the whole paper headless: collect, train, evaluate, report"),
-    Command("collect", "ssma_eval.scenario", "one headless collection run (sim, driver, rosbag) into results/"),
+    Command("collect", "ssma_eval.scenario", "one headless collection run (sim and driver in lockstep, its bag) into results/"),
     Command("summary", "ssma_eval.bag_summary", "summarize the simulated run in a bag"),
     Command("bag-hash", "ssma_eval.bag_hash", "per-topic content hashes of a bag (same seed, same hashes)"),
     Command("dataset", "ssma_learning.ros.dataset_command", "labeled proprioceptive windows from sim bags"),

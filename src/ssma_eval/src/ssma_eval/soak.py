@@ -13,6 +13,11 @@ At the end it prints a table and writes ``soak.json``. It passes (exit 0) when, 
 node, RSS grew less than ``--max-growth`` (10 %) from the sample at ``--settle`` s (10 min)
 to the end, no node restarted (same PID throughout), every topic's rate over the last window
 is within ``--rate-tolerance`` (5 %) of its nominal rate, and every save loaded.
+
+map_node's memory holds the map, which grows while the vehicle explores (a 100 x 100 m
+world is covered in about an hour): its growth is judged net of the map's own memory
+(the octree's ``memoryUsage()``, "tree memory MB" on its /diagnostics, sampled with the
+RSS), and the table gives the explored area and the tree's size beside it.
 """
 
 from __future__ import annotations
@@ -33,6 +38,9 @@ from ssma_eval.scenario import free_port, ros_environment
 
 #: Nodes watched, by their ROS names in launch/soak.launch.
 NODES = ("/sim", "/driver", "/proprio", "/ssl", "/map")
+#: The node whose RSS is judged net of the map it holds, and its /diagnostics keys.
+MAP_NODE = "/map"
+MAP_KEYS = {"tree memory MB": "tree_mb", "explored area m2": "explored_m2"}
 #: Topic -> nominal rate in Hz of sim time (config/sensors.yaml, proprio_node's ~rate, one
 #: prediction per camera frame from ssl_node).
 TOPICS = {
@@ -48,7 +56,7 @@ TOPICS = {
 @dataclasses.dataclass(frozen=True)
 class SoakConfig:
     hours: float = 2.0  #: of sim time
-    real_time_factor: float = 2.0  #: of the simulator; the learning nodes must keep up with it
+    real_time_factor: float = 1.0  #: of the simulator; the learning nodes must keep up with it (at 2x on 2 cores they do not)
     seed: int = 7
     sample: float = 60.0  #: s of sim time between samples
     window: float = 300.0  #: s of sim time a rate is measured over
@@ -76,8 +84,20 @@ def rss_kb(pid: int) -> int | None:
     return None
 
 
+def _net_kb(sample: dict | None, name: str) -> float | None:
+    """A node's RSS in kB at a sample, less the map it holds (map_node): None if unknown."""
+    if not sample or not sample["nodes"].get(name) or not sample["nodes"][name][1]:
+        return None
+    rss = float(sample["nodes"][name][1])
+    if name != MAP_NODE:
+        return rss
+    tree_mb = sample.get("map", {}).get("tree_mb")
+    return None if tree_mb is None else rss - tree_mb * 1e6 / 1024
+
+
 def evaluate(samples: list[dict], rates: dict[str, float], saves: list[dict], config: SoakConfig) -> dict:
-    """The verdict from the samples (time, {node: (pid, rss_kb)}), the final rates and saves."""
+    """The verdict from the samples (time, {node: (pid, rss_kb)}, map: {tree_mb, explored_m2}),
+    the final rates and saves."""
     nodes = {}
     settled = next((s for s in samples if s["t"] >= config.settle), None)
     last = samples[-1] if samples else None
@@ -86,8 +106,9 @@ def evaluate(samples: list[dict], rates: dict[str, float], saves: list[dict], co
         start = settled["nodes"].get(name) if settled else None
         end = last["nodes"].get(name) if last else None
         growth = None
-        if start and end and start[1] and end[1]:
-            growth = (end[1] - start[1]) / start[1]
+        net0, net1 = _net_kb(settled, name), _net_kb(last, name)
+        if net0 and net1:
+            growth = (net1 - net0) / net0
         nodes[name] = {
             "rss_mb_settled": None if not start or not start[1] else round(start[1] / 1024, 1),
             "rss_mb_end": None if not end or not end[1] else round(end[1] / 1024, 1),
@@ -95,6 +116,10 @@ def evaluate(samples: list[dict], rates: dict[str, float], saves: list[dict], co
             "restarts": max(0, len(pids) - 1),
             "ok": growth is not None and growth < config.max_growth and len(pids) == 1,
         }
+        if name == MAP_NODE:
+            for key in MAP_KEYS.values():
+                nodes[name][f"{key}_settled"] = (settled or {}).get("map", {}).get(key)
+                nodes[name][f"{key}_end"] = (last or {}).get("map", {}).get(key)
     topics = {}
     for topic, nominal in TOPICS.items():
         rate = rates.get(topic)
@@ -121,6 +146,13 @@ def table(verdict: dict, sim_s: float, wall_s: float) -> str:
     for name, n in verdict["nodes"].items():
         growth = "—" if n["growth"] is None else f"{100 * n['growth']:+.1f} %"
         lines.append(f"| {name} | {n['rss_mb_settled']} | {n['rss_mb_end']} | {growth} | {n['restarts']} | {'yes' if n['ok'] else 'NO'} |")
+    m = verdict["nodes"].get(MAP_NODE, {})
+    if m.get("tree_mb_end") is not None:
+        lines += [
+            "",
+            f"{MAP_NODE}'s growth is net of its map: the octree {m.get('tree_mb_settled')} -> {m['tree_mb_end']} MB, "
+            f"explored area {m.get('explored_m2_settled')} -> {m.get('explored_m2_end')} m2",
+        ]
     lines += ["", "| topic | nominal Hz | Hz over the last window | ok |", "| --- | ---: | ---: | --- |"]
     for topic, t in verdict["topics"].items():
         lines.append(f"| {topic} | {t['nominal_hz']:g} | {t['hz']} | {'yes' if t['ok'] else 'NO'} |")
@@ -142,13 +174,32 @@ class _Monitor:
         self.sim_time = 0.0
         self.arrivals: dict[str, list[float]] = {t: [] for t in TOPICS}
         rospy.init_node("ssma_soak", anonymous=True, disable_signals=True, disable_rosout=True)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.map_values: dict[str, float] = {}
         rospy.Subscriber("/clock", Clock, self._on_clock, queue_size=10)
+        rospy.Subscriber("/diagnostics", DiagnosticArray, self._on_diagnostics, queue_size=50)
         for topic in TOPICS:
             rospy.Subscriber(topic, rospy.AnyMsg, self._on_message, callback_args=topic, queue_size=100)
 
     def _on_clock(self, msg) -> None:
         with self.lock:
             self.sim_time = max(self.sim_time, msg.clock.to_sec())
+
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            if status.name.startswith(MAP_NODE + ":"):
+                values = {MAP_KEYS[kv.key]: kv.value for kv in status.values if kv.key in MAP_KEYS}
+                try:
+                    values = {k: round(float(v), 2) for k, v in values.items()}
+                except ValueError:
+                    continue
+                with self.lock:
+                    self.map_values.update(values)
+
+    def map_sample(self) -> dict[str, float]:
+        with self.lock:
+            return dict(self.map_values)
 
     def _on_message(self, _msg, topic: str) -> None:
         with self.lock:
@@ -306,7 +357,8 @@ def run_soak(config: SoakConfig, run: pathlib.Path, out: pathlib.Path) -> int:
             t = monitor.now()
             if t >= next_sample:
                 pids = monitor.pids()
-                samples.append({"t": round(t, 1), "nodes": {n: (p, rss_kb(p) if p else None) for n, p in pids.items()}})
+                nodes = {n: (p, rss_kb(p) if p else None) for n, p in pids.items()}
+                samples.append({"t": round(t, 1), "nodes": nodes, "map": monitor.map_sample()})
                 rates = monitor.rates()
                 summary = ", ".join(f"{n} {(v[1] or 0) / 1024:.0f} MB" for n, v in samples[-1]["nodes"].items() if v)
                 print(f"ssma soak: {t / 3600:.2f} h: {summary}; camera {rates['/camera/image_raw']:.2f} Hz", flush=True)

@@ -1,7 +1,9 @@
 """ROS layer of the online proprioceptive estimator (nodes/proprio_node.py runs it).
 
 Subscribes /imu/data and /vehicle/state; publishes /mobility/proprio
-(ssma_msgs/MobilityEstimate) at ~rate Hz of ROS time, /mobility/go_nogo (ssma_msgs/GoNoGo)
+(ssma_msgs/MobilityEstimate) at ~rate Hz of the data's time (an estimate of the window that
+ends at the first IMU sample at or past each multiple of 1 / ~rate: the rate holds whatever
+the load, as long as the node keeps up on average), /mobility/go_nogo (ssma_msgs/GoNoGo)
 when the labeler's condition changes, and /diagnostics. Parameters: ~checkpoint
 (required), ~rate (10), ~frame_id (odom: the frame of the estimate's pose, looked up in
 TF at the window's middle), ~learning_config (default the repository's learning.yaml),
@@ -78,6 +80,7 @@ class ProprioNode:
         self.faults = collections.Counter()
         self.published = 0
         self.last_published = -math.inf  # stamp of the newest estimate sent
+        self.next_estimate = -math.inf  # s: the IMU sample at or past this ends the next window
         self.last_state = -math.inf  # stamp of the newest state sample used
         self.state_gaps = collections.deque(maxlen=16)  # (from, to) s: /vehicle/state silent > max_gap
         self.tf = tf2_ros.Buffer(cache_time=rospy.Duration(30.0))
@@ -99,7 +102,7 @@ class ProprioNode:
     def _restart(self) -> None:
         rospy.logwarn("proprio: ROS time went back; the sample buffer starts afresh")
         self.estimator.reset()
-        self.last_published = self.last_state = -math.inf
+        self.last_published = self.last_state = self.next_estimate = -math.inf
         self.state_gaps.clear()
 
     def _state_covers(self, start: float, end: float) -> bool:
@@ -112,9 +115,14 @@ class ProprioNode:
     def _on_imu(self, msg: Imu) -> None:
         a, w, q = msg.linear_acceleration, msg.angular_velocity, msg.orientation
         t = msg.header.stamp.to_sec()
+        out = None
         with self.lock:
-            if self._accept(t, "imu"):
-                self.estimator.add_imu(t, (a.x, a.y, a.z), (w.x, w.y, w.z), (q.x, q.y, q.z, q.w))
+            if self._accept(t, "imu") and self.estimator.add_imu(t, (a.x, a.y, a.z), (w.x, w.y, w.z), (q.x, q.y, q.z, q.w)):
+                if t >= self.next_estimate:
+                    self.next_estimate = (math.floor(t * self.rate + 1e-6) + 1) / self.rate
+                    out = self._estimate()
+        if out is not None:
+            self._publish(*out)
 
     def _on_state(self, msg: VehicleState) -> None:
         fields = {f: getattr(msg, f) for f in STATE_FIELDS}
@@ -146,20 +154,19 @@ class ProprioNode:
         out.orientation = t.rotation
         return True
 
-    def tick(self, _event=None) -> None:
-        with self.lock:
-            _, jumped = self.guard.now()
-            if jumped:
-                self._restart()
-            est = self.estimator.estimate()
-            if est is not None and est.stamp <= self.last_published:
-                est = None  # no new samples since the last estimate: nothing new to say
-            elif est is not None and not self._state_covers(est.window_start, est.stamp):
-                self.faults["estimates_without_state"] += 1  # /vehicle/state stopped: its fields are old
-                est = None
-            if est is not None:
-                self.last_published = est.stamp
-            events = self.estimator.new_events()
+    def _estimate(self):
+        """(estimate or None, Go/No-Go events) of the newest window (under self.lock)."""
+        est = self.estimator.estimate()
+        if est is not None and est.stamp <= self.last_published:
+            est = None  # no new samples since the last estimate: nothing new to say
+        elif est is not None and not self._state_covers(est.window_start, est.stamp):
+            self.faults["estimates_without_state"] += 1  # /vehicle/state stopped: its fields are old
+            est = None
+        if est is not None:
+            self.last_published = est.stamp
+        return est, self.estimator.new_events()
+
+    def _publish(self, est, events) -> None:
         if est is not None:
             msg = MobilityEstimate()
             msg.header.stamp = rospy.Time.from_sec(est.stamp)
@@ -184,6 +191,9 @@ class ProprioNode:
 
     def publish_diagnostics(self, _event=None) -> None:
         with self.lock:
+            _, jumped = self.guard.now()  # the clock went back while no sample came
+            if jumped:
+                self._restart()
             nan = self.estimator.dropped
             faults = dict(self.faults)
             resets = self.estimator.resets
@@ -215,7 +225,6 @@ class ProprioNode:
         rospy.Subscriber("imu/data", Imu, self._on_imu, queue_size=500)
         rospy.Subscriber("vehicle/state", VehicleState, self._on_state, queue_size=500)
         # reset=True: a rospy timer without it dies when ROS time goes back (rosbag play --loop).
-        rospy.Timer(rospy.Duration(1.0 / self.rate), self.tick, reset=True)
         rospy.Timer(rospy.Duration(1.0), self.publish_diagnostics, reset=True)
         rospy.spin()
 
