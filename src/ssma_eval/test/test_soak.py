@@ -3,20 +3,20 @@
 from ssma_eval.soak import MAP_NODE, NODES, TOPICS, SoakConfig, evaluate, table
 
 
-def _samples(growth: dict[str, float], restart: str | None = None, tree_mb=lambda t: 0.0) -> list[dict]:
+def _samples(growth: dict[str, float], restart: str | None = None, area=lambda t: 1000.0) -> list[dict]:
     """RSS of each node growing by ``growth`` after 10 minutes; map_node's RSS also holds its
-    octree of ``tree_mb(t)`` MB (as its /diagnostics say)."""
+    map, 20 kB per m² of ``area(t)`` m² explored (as its /diagnostics say)."""
     out = []
     for k, t in enumerate(range(60, 7260, 60)):
         nodes = {}
         for name in NODES:
-            base = 100_000 if t < 600 else 200_000  # the first 10 minutes do not count
+            base = 100_000 if t < 600 and name != MAP_NODE else 200_000  # the first 10 minutes do not count
             rss = base * (1 + growth.get(name, 0.0) * max(0, t - 600) / 6600)
             if name == MAP_NODE:
-                rss += tree_mb(t) * 1e6 / 1024
+                rss += 20.0 * area(t)
             pid = 1000 + NODES.index(name) + (1 if restart == name and k > 50 else 0)
             nodes[name] = (pid, int(rss))
-        out.append({"t": float(t), "nodes": nodes, "map": {"tree_mb": tree_mb(t), "explored_m2": 10.0 * t}})
+        out.append({"t": float(t), "nodes": nodes, "map": {"tree_mb": area(t) / 200, "explored_m2": area(t)}})
     return out
 
 
@@ -32,14 +32,17 @@ def test_a_steady_stack_passes_and_each_fault_fails_it():
 
     leak = evaluate(_samples({"/map": 0.12}), rates, saves, cfg)
     assert not leak["ok"] and not leak["nodes"]["/map"]["ok"]
-    # A map that grows from 20 to 200 MB while the vehicle explores is data, not a leak...
-    exploring = evaluate(_samples({}, tree_mb=lambda t: 20.0 + t / 40), rates, saves, cfg)
-    assert exploring["ok"] and abs(exploring["nodes"]["/map"]["growth"]) < 0.001, exploring["nodes"]["/map"]
-    assert exploring["nodes"]["/map"]["rss_mb_end"] > 1.5 * exploring["nodes"]["/map"]["rss_mb_settled"]
-    assert "the octree 35.0 -> 200.0 MB" in table(exploring, 7200.0, 3600.0)
-    # ...but memory that grows beside it is; and without the map's diagnostics there is no verdict.
-    both = evaluate(_samples({"/map": 0.12}, tree_mb=lambda t: 20.0 + t / 40), rates, saves, cfg)
-    assert not both["nodes"]["/map"]["ok"] and abs(both["nodes"]["/map"]["growth"] - 0.12) < 0.002
+    # A map that grows with the area explored (here 10 m² a s) is data, not a leak...
+    exploring = evaluate(_samples({}, area=lambda t: 10.0 * t), rates, saves, cfg)
+    assert exploring["ok"] and abs(exploring["nodes"]["/map"]["growth"]) < 0.02, exploring["nodes"]["/map"]
+    assert exploring["nodes"]["/map"]["rss_mb_end"] > 3 * exploring["nodes"]["/map"]["rss_mb_settled"]
+    assert "explored area 6000.0 -> 72000.0 m2" in table(exploring, 7200.0, 3600.0)
+    # ...but memory that grows with time once the vehicle drives over known ground is; and
+    # without the map's diagnostics there is no verdict.
+    revisiting = evaluate(_samples({}, area=lambda t: 10.0 * min(t, 3600)), rates, saves, cfg)
+    assert revisiting["ok"]
+    leaking = evaluate(_samples({"/map": 0.5}, area=lambda t: 10.0 * min(t, 3600)), rates, saves, cfg)
+    assert not leaking["nodes"]["/map"]["ok"] and leaking["nodes"]["/map"]["growth"] > 0.1
     blind = _samples({})
     for s in blind:
         s["map"] = {}

@@ -86,8 +86,8 @@ def test_sim_windows_are_labeled_time_aligned_and_saved_with_statistics(tmp_path
     assert "skipping w2_run0 (/bags/w2.bag): /bags/w2.bag: cannot read the bag" in capsys.readouterr().out
     assert [s["name"] for s in meta["sources"]] == ["w0_run0", "w1_run0"]
     assert meta["skipped"][0]["path"] == "/bags/w2.bag"
-    assert meta["sources"][0]["class_counts"] == {"low": 7, "medium": 0, "high": 8}
-    assert meta["sources"][1]["class_counts"] == {"low": 3, "medium": 0, "high": 12}
+    assert meta["sources"][0]["class_counts"] == {"low": 7, "medium": 1, "high": 7}  # the window straddling the stop: medium
+    assert meta["sources"][1]["class_counts"] == {"low": 3, "medium": 1, "high": 11}
     assert meta["sources"][0]["seed"] == 11 and len(meta["config_hash"]) == 16
 
     data = load_sim_dataset(tmp_path)
@@ -99,7 +99,7 @@ def test_sim_windows_are_labeled_time_aligned_and_saved_with_statistics(tmp_path
     np.testing.assert_allclose(first[8, :, 8], 10.5)  # held torque of a stuck window (4.0-5.0 s)
     np.testing.assert_allclose(first[7, :50, 7], 0.3)  # window 3.5-4.5 s: accelerator held, then 1
     np.testing.assert_allclose(first[7, 50:, 7], 1.0)
-    assert data.labels[8] == Mobility.LOW and data.labels[7] == Mobility.HIGH
+    assert data.labels[8] == Mobility.LOW and data.labels[7] == Mobility.MEDIUM  # 7: no drop yet, accelerator 1
     stored = json.loads((tmp_path / "dataset.json").read_text())["normalization"]
     np.testing.assert_allclose(stored["mean"][7], np.mean(data.features[:, :, 7]), rtol=1e-5)
 

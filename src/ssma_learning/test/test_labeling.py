@@ -28,6 +28,10 @@ IMU_RATE, STATE_RATE, G = 100.0, 50.0, 9.81
 DRIVE = (4.0, 1.0, 0.3, 3.0)  # s, V_RMS m/s^2, accelerator, torque N m: moving freely, below eq. 4-5
 REPO = pathlib.Path(__file__).resolve().parents[3]
 
+#: The paper's reading of eq. 4-5 (medium only where eq. 1 holds); the default, as shipped in
+#: config/learning.yaml, applies them to every window that is not a No-Go.
+PAPER_READING = {"medium_requires_main": True}
+
 HIGH, MEDIUM, LOW = int(Mobility.HIGH), int(Mobility.MEDIUM), int(Mobility.LOW)
 GO, TRACTION, TORQUE = int(Cause.GO), int(Cause.NOGO_TRACTION), int(Cause.NOGO_TORQUE)
 
@@ -118,9 +122,12 @@ def test_eq1_boundary_is_strict_and_needs_a_moving_reference_and_the_accelerator
 
 def test_eq1_eq2_torque_nogo():
     w = label(DRIVE, (4.0, 0.05, 1.0, 10.5)).windows
-    # Window 7 (3.5-4.5 s) straddles the stop: V_RMS sqrt((1 + 0.05^2) / 2) > 1/2.
+    # Window 7 (3.5-4.5 s) straddles the stop: V_RMS sqrt((1 + 0.05^2) / 2) > 1/2, so no
+    # drop; its peak accelerator (1.0) is past half the threshold: medium (eq. 4).
     np.testing.assert_array_equal(w.main, [False] * 8 + [True] * 7)
-    np.testing.assert_array_equal(w.mobility, [HIGH] * 8 + [LOW] * 7)
+    np.testing.assert_array_equal(w.mobility, [HIGH] * 7 + [MEDIUM] + [LOW] * 7)
+    # In the paper's reading, without a drop window 7 is high.
+    np.testing.assert_array_equal(label(DRIVE, (4.0, 0.05, 1.0, 10.5), **PAPER_READING).windows.mobility, [HIGH] * 8 + [LOW] * 7)
     np.testing.assert_array_equal(w.cause, [GO] * 8 + [TORQUE] * 7)
     # (6.5 periods a half: each half's mean is not quite 0, hence the tolerance)
     assert w.rms[7] == pytest.approx(np.sqrt((1.0 + 0.05**2) / 2.0), rel=2e-3)
@@ -131,18 +138,22 @@ def test_eq1_eq2_torque_nogo():
 
 def test_eq1_eq3_traction_nogo():
     w = label(DRIVE, (4.0, 0.05, 1.0, 3.0)).windows
-    np.testing.assert_array_equal(w.mobility, [HIGH] * 8 + [LOW] * 7)
+    np.testing.assert_array_equal(w.mobility, [HIGH] * 7 + [MEDIUM] + [LOW] * 7)  # 7: no drop, accelerator 1
     np.testing.assert_array_equal(w.cause, [GO] * 8 + [TRACTION] * 7)
 
 
 def test_eq4_half_accelerator_is_medium():
     w = label(DRIVE, (4.0, 0.05, 0.45, 3.0)).windows
-    np.testing.assert_array_equal(w.mobility, [HIGH] * 8 + [MEDIUM] * 7)
+    np.testing.assert_array_equal(w.mobility, [HIGH] * 7 + [MEDIUM] * 8)  # window 7 peaks at 0.45 too
     np.testing.assert_array_equal(w.cause, [GO] * 15)
+    w = label(DRIVE, (4.0, 0.05, 0.45, 3.0), **PAPER_READING).windows
+    np.testing.assert_array_equal(w.mobility, [HIGH] * 8 + [MEDIUM] * 7)  # only after the drop
 
 
 def test_eq5_half_torque_is_medium():
     w = label(DRIVE, (4.0, 0.05, 0.2, 5.0)).windows
+    np.testing.assert_array_equal(w.mobility, [HIGH] * 7 + [MEDIUM] * 8)
+    w = label(DRIVE, (4.0, 0.05, 0.2, 5.0), **PAPER_READING).windows
     np.testing.assert_array_equal(w.mobility, [HIGH] * 8 + [MEDIUM] * 7)
 
 
@@ -152,14 +163,14 @@ def test_drop_below_half_thresholds_is_high():
     np.testing.assert_array_equal(w.mobility, [HIGH] * 15)
 
 
-def test_no_drop_is_high_even_at_full_torque_and_accelerator():
-    w = label(DRIVE, (4.0, 1.0, 1.0, 10.5)).windows
+def test_no_drop_is_high_even_at_full_torque_and_accelerator_in_the_paper_reading():
+    w = label(DRIVE, (4.0, 1.0, 1.0, 10.5), **PAPER_READING).windows
     np.testing.assert_array_equal(w.mobility, [HIGH] * 15)
     np.testing.assert_array_equal(w.cause, [GO] * 15)
 
 
-def test_half_thresholds_everywhere_when_medium_does_not_require_the_drop():
-    w = label(DRIVE, (4.0, 1.0, 1.0, 10.5), medium_requires_main=False).windows
+def test_half_thresholds_everywhere_by_default():
+    w = label(DRIVE, (4.0, 1.0, 1.0, 10.5)).windows
     np.testing.assert_array_equal(w.mobility, [HIGH] * 7 + [MEDIUM] * 8)  # window 7 reaches 10.5 N m
     np.testing.assert_array_equal(w.cause, [GO] * 15)
 
@@ -167,7 +178,9 @@ def test_half_thresholds_everywhere_when_medium_does_not_require_the_drop():
 def test_no_accelerator_no_nogo_even_with_the_drop():
     w = label(DRIVE, (4.0, 0.05, 0.0, 10.5)).windows
     assert not w.main[8:].any()
-    np.testing.assert_array_equal(w.mobility, [HIGH] * 15)
+    np.testing.assert_array_equal(w.cause, [GO] * 15)  # no No-Go: the torque alone makes it medium
+    np.testing.assert_array_equal(w.mobility, [HIGH] * 7 + [MEDIUM] * 8)
+    np.testing.assert_array_equal(label(DRIVE, (4.0, 0.05, 0.0, 10.5), **PAPER_READING).windows.mobility, [HIGH] * 15)
 
 
 def test_a_normal_stop_and_start_is_not_a_drop():
@@ -205,12 +218,16 @@ def test_events_start_where_cause_or_mobility_changes():
     result = label(DRIVE, (4.0, 0.05, 1.0, 10.5), (3.0, 1.0, 0.5, 3.0))
     events = [(e.stamp, e.cause, e.mobility, round(e.duration, 9)) for e in result.events]
     # Windows 8-14 (4.0-8.0 s) are stuck; 15 and 16 straddle the restart (their RMS is
-    # above half the latched reference), and the drive goes on to the end at 11 s.
+    # above half the latched reference), and the drive goes on to the end at 11 s at an
+    # accelerator of 0.5 (medium); window 7 straddles the stop (no drop, accelerator 1: medium).
     assert events == [
-        (0.0, Cause.GO, Mobility.HIGH, 4.0),
+        (0.0, Cause.GO, Mobility.HIGH, 3.5),
+        (3.5, Cause.GO, Mobility.MEDIUM, 0.5),
         (4.0, Cause.NOGO_TORQUE, Mobility.LOW, 3.5),
-        (7.5, Cause.GO, Mobility.HIGH, 3.5),
+        (7.5, Cause.GO, Mobility.MEDIUM, 3.5),
     ]
+    paper = label(DRIVE, (4.0, 0.05, 1.0, 10.5), (3.0, 1.0, 0.5, 3.0), **PAPER_READING)
+    assert [(e.stamp, e.mobility) for e in paper.events] == [(0.0, Mobility.HIGH), (4.0, Mobility.LOW), (7.5, Mobility.HIGH)]
 
 
 def test_a_gap_leaves_windows_unlabeled_and_splits_events():

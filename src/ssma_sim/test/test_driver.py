@@ -201,7 +201,8 @@ def test_pure_pursuit_steers_towards_the_goal():
 
 
 def test_glued_vehicle_sawtooth_then_giveup_then_reset():
-    driver = RandomGoalDriver(DriverConfig(seed=2))
+    # resets_after_giveups 2 (the default is 1: see the next test) to see both ends of a give-up.
+    driver = RandomGoalDriver(DriverConfig(seed=2, resets_after_giveups=2))
     records = run(driver, KinematicVehicle(glued=True), 120.0)
     by_time = {round(t / DT): (out, speed) for t, out, speed in records}
 
@@ -218,8 +219,8 @@ def test_glued_vehicle_sawtooth_then_giveup_then_reset():
     for k, expected in [(0.0, 0.0), (0.5, 0.5), (0.95, 0.95), (1.0, 0.0), (1.25, 0.25)]:
         assert at(1.5 + k).command.accelerator == pytest.approx(expected, abs=1e-6)
         assert at(1.5 + k).command.direction == 1
-    teeth = [round(t, 2) for t, out, _ in records if 1.5 <= t < 26.5]
-    assert len(teeth) == 500
+    teeth = [round(t, 2) for t, out, _ in records if 1.5 <= t < 13.5]
+    assert len(teeth) == 240
     drops = [
         round(t, 2)
         for (t, out, _), (_, prev, _) in zip(records[1:], records[:-1], strict=True)
@@ -233,16 +234,16 @@ def test_glued_vehicle_sawtooth_then_giveup_then_reset():
     assert at(7.45).command.direction == -1
     assert at(7.5).command.direction == 1
     assert at(10.5).command.direction == -1
-    # After recovery_timeout (25 s) it gives up: a new goal, driving again.
-    assert at(26.45).state in (DriverState.RECOVER_FORWARD, DriverState.RECOVER_REVERSE)
-    assert at(26.5).state is DriverState.DRIVE
-    assert at(26.5).goal != first_goal
+    # After recovery_timeout (12 s) it gives up: a new goal, driving again.
+    assert at(13.45).state in (DriverState.RECOVER_FORWARD, DriverState.RECOVER_REVERSE)
+    assert at(13.5).state is DriverState.DRIVE
+    assert at(13.5).goal != first_goal
     assert driver.stats.giveups == 2
-    # Still glued: stuck again 1.5 s later, second give-up 25 s after that -> reset.
-    assert at(27.95).state is DriverState.DRIVE
-    assert at(28.0).state is DriverState.RECOVER_FORWARD
-    assert first_time(records, lambda o: o.want_reset) == pytest.approx(53.0)
-    assert not any(out.want_reset for t, out, _ in records if t < 52.99)
+    # Still glued: stuck again 1.5 s later, second give-up 12 s after that -> reset.
+    assert at(14.95).state is DriverState.DRIVE
+    assert at(15.0).state is DriverState.RECOVER_FORWARD
+    assert first_time(records, lambda o: o.want_reset) == pytest.approx(27.0)
+    assert not any(out.want_reset for t, out, _ in records if t < 26.99)
     assert records[-1][1].state is DriverState.RESET
     assert records[-1][1].command.mode == DriveMode.SPEED
     assert records[-1][1].command.speed == 0.0
@@ -263,11 +264,13 @@ def test_reset_then_new_goal_from_new_pose():
     assert out.state is DriverState.DRIVE and not out.want_reset
     assert 15.0 <= math.hypot(out.goal[0] - 30.0, out.goal[1] + 20.0) <= 45.0
     assert driver.stats.resets == 1
-    # Consecutive give-ups start from zero: two more are needed for the next reset.
+    # With the defaults the first give-up (1.5 s to be stuck + 12 s of recovery) asks for the reset.
+    assert t_reset == pytest.approx(13.5)
+    # Consecutive give-ups start from zero: one more is needed for the next reset.
     records = run(driver, KinematicVehicle(glued=True), 120.0, start_step=round(t_reset / DT) + 2)
     assert records[-1][1].want_reset
     # The step at t_reset + DT already counted towards being stuck.
-    assert records[-1][0] - t_reset == pytest.approx(DT + 53.0)
+    assert records[-1][0] - t_reset == pytest.approx(DT + 13.5)
 
 
 def test_released_mid_recovery_returns_to_drive():

@@ -14,10 +14,14 @@ node, RSS grew less than ``--max-growth`` (10 %) from the sample at ``--settle``
 to the end, no node restarted (same PID throughout), every topic's rate over the last window
 is within ``--rate-tolerance`` (5 %) of its nominal rate, and every save loaded.
 
-map_node's memory holds the map, which grows while the vehicle explores (a 100 x 100 m
-world is covered in about an hour): its growth is judged net of the map's own memory
-(the octree's ``memoryUsage()``, "tree memory MB" on its /diagnostics, sampled with the
-RSS), and the table gives the explored area and the tree's size beside it.
+map_node's memory holds the map, which grows while the vehicle explores a new part of the
+world, and more than the octree's own ``memoryUsage()`` (its latched grids and markers,
+and the buffers each publication of them takes, grow with the map too): its growth is
+judged beyond what the map explains: its RSS per m² explored ("explored area m2" on its
+/diagnostics, sampled with the RSS) is measured from the first sample to the one at
+``--settle``, and the growth is that of the RSS at the end over the RSS at ``--settle`` plus
+that rate times the area explored since, so that memory that grows with time and not with
+the map fails it. The table gives the area and the tree's memory beside it.
 """
 
 from __future__ import annotations
@@ -84,15 +88,26 @@ def rss_kb(pid: int) -> int | None:
     return None
 
 
-def _net_kb(sample: dict | None, name: str) -> float | None:
-    """A node's RSS in kB at a sample, less the map it holds (map_node): None if unknown."""
-    if not sample or not sample["nodes"].get(name) or not sample["nodes"][name][1]:
+def _rss_area(sample: dict | None, name: str) -> tuple[float | None, float | None]:
+    """(RSS in kB, explored m²) of a node at a sample (None where unknown)."""
+    entry = (sample or {}).get("nodes", {}).get(name)
+    rss = float(entry[1]) if entry and entry[1] else None
+    return rss, (sample or {}).get("map", {}).get("explored_m2")
+
+
+def _growth(first: dict | None, settled: dict | None, last: dict | None, name: str) -> float | None:
+    """RSS growth from ``settled`` to ``last``; for map_node, beyond the RSS the map's growth
+    explains at its rate per m² from ``first`` to ``settled``."""
+    (r0, a0), (r1, a1), (r2, a2) = (_rss_area(s, name) for s in (first, settled, last))
+    if not r1 or r2 is None:
         return None
-    rss = float(sample["nodes"][name][1])
-    if name != MAP_NODE:
-        return rss
-    tree_mb = sample.get("map", {}).get("tree_mb")
-    return None if tree_mb is None else rss - tree_mb * 1e6 / 1024
+    expected = r1
+    if name == MAP_NODE:
+        if r0 is None or None in (a0, a1, a2):
+            return None
+        per_m2 = (r1 - r0) / (a1 - a0) if a1 > a0 else 0.0
+        expected = r1 + max(per_m2, 0.0) * (a2 - a1)
+    return (r2 - expected) / r1
 
 
 def evaluate(samples: list[dict], rates: dict[str, float], saves: list[dict], config: SoakConfig) -> dict:
@@ -100,15 +115,13 @@ def evaluate(samples: list[dict], rates: dict[str, float], saves: list[dict], co
     the final rates and saves."""
     nodes = {}
     settled = next((s for s in samples if s["t"] >= config.settle), None)
+    first = samples[0] if samples else None
     last = samples[-1] if samples else None
     for name in NODES:
         pids = {s["nodes"][name][0] for s in samples if s["nodes"].get(name)}
         start = settled["nodes"].get(name) if settled else None
         end = last["nodes"].get(name) if last else None
-        growth = None
-        net0, net1 = _net_kb(settled, name), _net_kb(last, name)
-        if net0 and net1:
-            growth = (net1 - net0) / net0
+        growth = _growth(first, settled, last, name)
         nodes[name] = {
             "rss_mb_settled": None if not start or not start[1] else round(start[1] / 1024, 1),
             "rss_mb_end": None if not end or not end[1] else round(end[1] / 1024, 1),
@@ -150,8 +163,9 @@ def table(verdict: dict, sim_s: float, wall_s: float) -> str:
     if m.get("tree_mb_end") is not None:
         lines += [
             "",
-            f"{MAP_NODE}'s growth is net of its map: the octree {m.get('tree_mb_settled')} -> {m['tree_mb_end']} MB, "
-            f"explored area {m.get('explored_m2_settled')} -> {m.get('explored_m2_end')} m2",
+            f"{MAP_NODE}'s growth is beyond what its map explains (its RSS per m2 explored over the first samples): "
+            f"explored area {m.get('explored_m2_settled')} -> {m.get('explored_m2_end')} m2, "
+            f"the octree {m.get('tree_mb_settled')} -> {m['tree_mb_end']} MB",
         ]
     lines += ["", "| topic | nominal Hz | Hz over the last window | ok |", "| --- | ---: | ---: | --- |"]
     for topic, t in verdict["topics"].items():

@@ -38,9 +38,10 @@ seconds. For each window:
 - **Eq. 4 and 5.** The paper's 615 detected conditions split into 205 low, 190 medium
   and 220 high, so the half thresholds subdivide the windows where the main condition
   holds: accelerator >= threshold/2 or torque >= threshold/2 is MEDIUM; every other
-  window is HIGH (Go). ``medium_requires_main: false`` instead applies eq. 4-5 to every
-  window that is not a No-Go (the other reading of "a subdivision of the Go
-  conditions"). Medium and high windows have the cause GO.
+  window is HIGH (Go). That reading is ``medium_requires_main: true``; the default
+  (false) applies eq. 4-5 to every window that is not a No-Go (the other reading of "a
+  subdivision of the Go conditions", measured better: config/learning.yaml says how).
+  Medium and high windows have the cause GO.
 
 Time base: the IMU's (the fastest stream). The vehicle state is held onto the IMU
 stamps (zero-order hold: accelerator and torque are controller outputs, constant
@@ -98,7 +99,7 @@ class LabelerConfig:
     torque_threshold: float = 9.9  #: N m, eq. 2 (eq. 5 uses half); 0.9 x motor_max_torque 11 N m
     peak_quantile: float = 0.9  #: quantile of accelerator and |torque| over a window ("peak")
     spin_wheel_speed: float = 0.5  #: m/s wheel surface speed: a No-Go this fast is traction; <= 0 off
-    medium_requires_main: bool = True  #: eq. 4-5 only where eq. 1 holds (the paper's 615 = 205+190+220)
+    medium_requires_main: bool = False  #: True: eq. 4-5 only where eq. 1 holds (the paper's 615 = 205+190+220; measured worse)
     min_coverage: float = 0.8  #: fraction of a window's expected IMU samples it needs
     max_gap: float = 5.0  #: s of windows lost to a gap that a latched stop survives
 

@@ -72,8 +72,8 @@ class DriverConfig:
     recovery_accelerator: float = 1.0  #: accelerator [0, 1] at the top of a ramp
     free_speed: float = 0.3  #: m/s, |speed| above which the vehicle moves freely
     free_time: float = 1.0  #: s of moving freely that ends a recovery
-    recovery_timeout: float = 25.0  #: s of recovery before the driver gives up the goal
-    resets_after_giveups: int = 2  #: consecutive give-ups that ask for a vehicle reset
+    recovery_timeout: float = 12.0  #: s of recovery before the driver gives up the goal (two forward-reverse cycles)
+    resets_after_giveups: int = 1  #: consecutive give-ups that ask for a vehicle reset
 
     def __post_init__(self) -> None:
         for name in (

@@ -58,6 +58,10 @@ def _stamp_limits() -> StampLimits:
     return StampLimits(**values)
 
 
+#: s: /vehicle/state (50 Hz) counts as caught up with the IMU when at most this far behind it.
+STATE_PERIOD_TOLERANCE = 0.025
+
+
 class ProprioNode:
     def __init__(self):
         checkpoint = _param("~checkpoint", "", str)
@@ -81,6 +85,7 @@ class ProprioNode:
         self.published = 0
         self.last_published = -math.inf  # stamp of the newest estimate sent
         self.next_estimate = -math.inf  # s: the IMU sample at or past this ends the next window
+        self.last_imu = -math.inf  # stamp of the newest IMU sample used
         self.last_state = -math.inf  # stamp of the newest state sample used
         self.state_gaps = collections.deque(maxlen=16)  # (from, to) s: /vehicle/state silent > max_gap
         self.tf = tf2_ros.Buffer(cache_time=rospy.Duration(30.0))
@@ -102,7 +107,7 @@ class ProprioNode:
     def _restart(self) -> None:
         rospy.logwarn("proprio: ROS time went back; the sample buffer starts afresh")
         self.estimator.reset()
-        self.last_published = self.last_state = self.next_estimate = -math.inf
+        self.last_published = self.last_state = self.last_imu = self.next_estimate = -math.inf
         self.state_gaps.clear()
 
     def _state_covers(self, start: float, end: float) -> bool:
@@ -118,9 +123,8 @@ class ProprioNode:
         out = None
         with self.lock:
             if self._accept(t, "imu") and self.estimator.add_imu(t, (a.x, a.y, a.z), (w.x, w.y, w.z), (q.x, q.y, q.z, q.w)):
-                if t >= self.next_estimate:
-                    self.next_estimate = (math.floor(t * self.rate + 1e-6) + 1) / self.rate
-                    out = self._estimate()
+                self.last_imu = t
+                out = self._estimate_if_due()
         if out is not None:
             self._publish(*out)
 
@@ -128,11 +132,28 @@ class ProprioNode:
         fields = {f: getattr(msg, f) for f in STATE_FIELDS}
         fields["wheel_rpm"] = tuple(msg.wheel_rpm)
         t = msg.header.stamp.to_sec()
+        out = None
         with self.lock:
             if self._accept(t, "state") and self.estimator.add_state(t, fields):
                 if t - self.last_state > self.estimator.config.max_gap and self.last_state > -math.inf:
                     self.state_gaps.append((self.last_state, t))
                 self.last_state = t
+                out = self._estimate_if_due()
+        if out is not None:
+            self._publish(*out)
+
+    def _estimate_if_due(self):
+        """The estimate and events once the IMU has passed the next multiple of 1 / ~rate and
+        /vehicle/state has caught up with it (the two arrive on connections and threads of their
+        own: under load one lags), or has been silent too long to wait for (under self.lock)."""
+        t = self.last_imu
+        if t < self.next_estimate:
+            return None
+        lag = t - self.last_state
+        if STATE_PERIOD_TOLERANCE < lag <= self.estimator.config.max_gap:
+            return None  # the state's callback calls again when it has caught up
+        self.next_estimate = (math.floor(t * self.rate + 1e-6) + 1) / self.rate
+        return self._estimate()
 
     def _pose_at(self, stamp: float, tolerance: float, out) -> bool:
         """``out`` <- base_link in ~frame_id at ``stamp``, or the newest pose when it is at most
