@@ -4,6 +4,7 @@ import os
 import pathlib
 import shutil
 import sys
+import time
 
 import pytest
 
@@ -99,9 +100,17 @@ def test_missing_rviz_config_is_reported(tmp_path):
         session.start()
 
 
+@needs_x
 def test_warmup_gates_the_first_snapshot(tmp_path):
-    session = OffscreenRviz(config(tmp_path, warmup=60.0))
+    session = OffscreenRviz(config(tmp_path, warmup=1.5), fake_rviz(tmp_path, "exec sleep 30"))
     assert not session.warmed_up()  # not even started
+    try:
+        session.start()
+        assert session.problem() is None and not session.warmed_up()  # running, not for 1.5 s yet
+        time.sleep(1.6)
+        assert session.warmed_up()
+    finally:
+        session.stop()
 
 
 def test_is_blank(tmp_path):

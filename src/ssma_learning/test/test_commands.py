@@ -59,7 +59,12 @@ def test_by_run_with_the_paper_preset(csv_root, tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["protocol"] == "by-run" and metrics["preset"] == "paper" and len(metrics["folds"]) == 2
     assert metrics["windows"] == 2 * 2 * 2 * 34  # 2 folds x 2 held-out runs x 2 partitions
-    assert 0.0 <= metrics["accuracy"] <= 100.0
+    # The pooled figures are those of the folds' held-out windows together.
+    folds = metrics["folds"]
+    pooled = sum(f["accuracy"] * f["windows"] for f in folds) / sum(f["windows"] for f in folds)
+    assert metrics["accuracy"] == pytest.approx(pooled)
+    assert sum(map(sum, metrics["confusion"])) == metrics["windows"]
+    assert metrics["epochs"] == 1
 
 
 def test_simulator_dataset_by_world(tmp_path):

@@ -12,7 +12,9 @@ namespace {
 /// that a misspelt key is reported instead of silently ignored.
 class Reader {
  public:
-  Reader(const YAML::Node& node, std::string prefix) : node_(node), prefix_(std::move(prefix)) {
+  /// `overrides`, when given, collects every key whose value differs from the default it replaces.
+  Reader(const YAML::Node& node, std::string prefix, std::vector<ConfigOverride>* overrides = nullptr)
+      : node_(node), prefix_(std::move(prefix)), overrides_(overrides) {
     if (node_ && !node_.IsMap()) throw ConfigError(prefix_ + ": expected a map of parameters");
   }
 
@@ -27,6 +29,7 @@ class Reader {
     }
     if (!std::isfinite(x) || x < lo || x > hi)
       throw ConfigError(name(key) + ": " + text(key) + " is outside [" + fmt(lo) + ", " + fmt(hi) + "]");
+    if (x != *v) note(key, fmt(*v), fmt(x));
     *v = x;
   }
   void positive(const std::string& key, double* v, double hi = 1e9) { number(key, v, 1e-9, hi); }
@@ -45,11 +48,14 @@ class Reader {
   void boolean(const std::string& key, bool* v) {
     known_.insert(key);
     if (!node_ || !node_[key]) return;
+    bool b;
     try {
-      *v = node_[key].as<bool>();
+      b = node_[key].as<bool>();
     } catch (const YAML::Exception&) {
       throw ConfigError(name(key) + ": expected true or false, got '" + text(key) + "'");
     }
+    if (b != *v) note(key, *v ? "true" : "false", b ? "true" : "false");
+    *v = b;
   }
   void string(const std::string& key, std::string* v, const std::set<std::string>& allowed = {}) {
     known_.insert(key);
@@ -61,6 +67,7 @@ class Reader {
       for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
       throw ConfigError(name(key) + ": '" + s + "' is not one of " + list);
     }
+    if (s != *v) note(key, "'" + *v + "'", "'" + s + "'");
     *v = s;
   }
   void range(const std::string& key, Range* r, double lo, double hi) {
@@ -109,6 +116,9 @@ class Reader {
   std::string name(const std::string& key) const { return prefix_.empty() ? key : prefix_ + "/" + key; }
 
  private:
+  void note(const std::string& key, const std::string& from, const std::string& to) {
+    if (overrides_) overrides_->push_back({name(key), from, to});
+  }
   std::string text(const std::string& key) const {
     const YAML::Node n = node_[key];
     return n.IsScalar() ? n.Scalar() : "<" + std::string(n.IsSequence() ? "list" : "map") + ">";
@@ -120,6 +130,7 @@ class Reader {
   }
   YAML::Node node_;
   std::string prefix_;
+  std::vector<ConfigOverride>* overrides_;
   std::set<std::string> known_;
 };
 
@@ -167,9 +178,9 @@ std::vector<TerrainType> readTerrainTypes(const YAML::Node& list) {
 
 }  // namespace
 
-SimulatorConfig loadSimulatorConfig(const YAML::Node& root) {
+SimulatorConfig loadSimulatorConfig(const YAML::Node& root, std::vector<ConfigOverride>* overrides) {
   SimulatorConfig c;
-  Reader top(root, "");
+  Reader top(root, "", overrides);
   SimConfig& s = c.sim;
   top.positive("physics_rate", &s.physics_rate, 5000.0);
   top.positive("clock_rate", &s.clock_rate, 5000.0);
@@ -181,7 +192,7 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root) {
   top.positive("lockstep_start_timeout", &s.lockstep_start_timeout, 600.0);
   top.string("spawn", &s.spawn, {"origin", "random"});
 
-  Reader w(top.child("world"), "world");
+  Reader w(top.child("world"), "world", overrides);
   WorldConfig& wc = c.world;
   w.seed("seed", &wc.seed);
   w.positive("size_x", &wc.size_x, 2000.0);
@@ -204,7 +215,7 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root) {
 
   c.terrain_types = readTerrainTypes(top.child("terrain_types"));
 
-  Reader v(top.child("vehicle"), "vehicle");
+  Reader v(top.child("vehicle"), "vehicle", overrides);
   VehicleConfig& vc = c.vehicle;
   v.positive("length", &vc.length, 10.0);
   v.positive("width", &vc.width, 10.0);
@@ -246,11 +257,11 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root) {
   if (vc.mass * 9.81 / (4 * vc.suspension_stiffness) > 0.9 * vc.suspension_travel)
     throw ConfigError("vehicle/suspension_stiffness: too soft, the vehicle would rest on its bump stops");
 
-  Reader sen(top.child("sensors"), "sensors");
+  Reader sen(top.child("sensors"), "sensors", overrides);
   SensorConfig& sc = c.sensors;
   sen.positive("state_rate", &sc.state_rate, 5000.0);
   sen.positive("odom_rate", &sc.odom_rate, 5000.0);
-  Reader imu(sen.child("imu"), "sensors/imu");
+  Reader imu(sen.child("imu"), "sensors/imu", overrides);
   imu.positive("rate", &sc.imu.rate, 5000.0);
   imu.number("accel_noise", &sc.imu.accel_noise, 0.0, 100.0);
   imu.number("gyro_noise", &sc.imu.gyro_noise, 0.0, 100.0);
@@ -262,14 +273,14 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root) {
   imu.number("mount_y", &sc.imu.mount_y, -5.0, 5.0);
   imu.number("mount_z", &sc.imu.mount_z, -5.0, 5.0);
   imu.rejectUnknown();
-  Reader gps(sen.child("gps"), "sensors/gps");
+  Reader gps(sen.child("gps"), "sensors/gps", overrides);
   gps.positive("rate", &sc.gps.rate, 1000.0);
   gps.number("noise", &sc.gps.noise, 0.0, 1000.0);
   gps.number("latitude", &sc.gps.latitude, -89.0, 89.0);
   gps.number("longitude", &sc.gps.longitude, -180.0, 180.0);
   gps.number("altitude", &sc.gps.altitude, -1000.0, 10000.0);
   gps.rejectUnknown();
-  Reader cam(sen.child("camera"), "sensors/camera");
+  Reader cam(sen.child("camera"), "sensors/camera", overrides);
   CameraConfig& cc = sc.camera;
   cam.boolean("enabled", &cc.enabled);
   cam.integer("width", &cc.width, 16, 4096);
@@ -293,7 +304,7 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root) {
   return c;
 }
 
-SimulatorConfig loadSimulatorConfigDir(const std::string& dir) {
+SimulatorConfig loadSimulatorConfigDir(const std::string& dir, std::vector<ConfigOverride>* overrides) {
   auto load = [&](const std::string& file) {
     try {
       return YAML::LoadFile(dir + "/" + file);
@@ -306,7 +317,7 @@ SimulatorConfig loadSimulatorConfigDir(const std::string& dir) {
   root["vehicle"] = load("vehicle.yaml");
   root["sensors"] = load("sensors.yaml");
   root["terrain_types"] = load("terrain.yaml")["terrain_types"];
-  return loadSimulatorConfig(root);
+  return loadSimulatorConfig(root, overrides);
 }
 
 }  // namespace ssma_sim

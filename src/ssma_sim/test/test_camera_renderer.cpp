@@ -205,13 +205,36 @@ TEST(TerrainRendererTest, SizeAndDeterminism) {
   EXPECT_GT(r->lastTriangleCount(), 0);
 }
 
+// Another image size: the pixels are laid out 200 a row and each shows what that
+// camera's own intrinsics say (the sky gradient at several rows and columns).
 TEST(TerrainRendererTest, OtherImageSize) {
   const World w = makeWorld(20.0, 0.25, sixTypes(), 3);
   const CameraModel cam = testCamera(200, 150);
   MAKE_RENDERER_OR_SKIP(r, w, cam);
-  std::vector<uint8_t> a;
-  r->render(pose({0, 0, 1.5}, 0, 5 * kDeg), &a);
-  EXPECT_EQ(a.size(), size_t(200) * 150 * 3);
+  const Eigen::Isometry3d t = pose({0, 0, 1.5}, 0.0, 0.0);
+  std::vector<uint8_t> img;
+  r->render(t, &img);
+  ASSERT_EQ(img.size(), size_t(200) * 150 * 3);
+  const Lighting& l = w.lighting;
+  auto finish = [](double c) { return c <= 0.8 ? c : 0.8 + 0.2 * (1.0 - std::exp(-(c - 0.8) * 5.0)); };
+  for (int v : {0, 12, 30})
+    for (int u : {20, 100, 180}) {
+      const Eigen::Vector3d ray((u - cam.cx()) / cam.fx(), (v - cam.cy()) / cam.fy(), 1.0);
+      const Eigen::Vector3d dir = (t.linear() * ray).normalized();
+      const double e = std::clamp(dir.z(), 0.0, 1.0), s = 1.0 - std::pow(1.0 - e, 3.0);
+      for (int ch = 0; ch < 3; ++ch) {
+        const double expect = 255.0 * finish(l.sky_horizon[ch] + s * (l.sky_zenith[ch] - l.sky_horizon[ch]));
+        EXPECT_NEAR(img[(size_t(v) * 200 + u) * 3 + ch], expect, 2.5) << "pixel " << u << "," << v << " channel " << ch;
+      }
+    }
+  // The bottom row is ground, not the sky's horizon colour.
+  int differ = 0;
+  for (int x = 0; x < 200; ++x) {
+    double d = 0;
+    for (int ch = 0; ch < 3; ++ch) d = std::max(d, std::abs(img[(size_t(147) * 200 + x) * 3 + ch] - 255.0 * finish(l.sky_horizon[ch])));
+    differ += d > 10.0;
+  }
+  EXPECT_GT(differ, 150);
 }
 
 // A level camera sees the sky gradient in its top rows, exactly as the intrinsics say.

@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <map>
+
 #include "sim_test_utils.h"
 
 using namespace ssma_sim;
@@ -40,11 +42,31 @@ TEST(Config, ProjectFilesLoadWithTheirValues) {
   EXPECT_GE(c.sensors.camera.height, 240);
 }
 
-TEST(Config, EmptyTreeGivesTheStructDefaults) {
+TEST(Config, AKeyOverridesItsDefaultAndAMissingKeyKeepsIt) {
   YAML::Node root = projectYaml();
+  const double other = VehicleConfig{}.mass + 17.0;
+  root["vehicle"]["mass"] = other;
+  std::vector<ConfigOverride> overrides;
+  EXPECT_DOUBLE_EQ(loadSimulatorConfig(root, &overrides).vehicle.mass, other);
+  ASSERT_FALSE(overrides.empty());
+  bool listed = false;
+  for (const ConfigOverride& o : overrides) listed |= o.key == "vehicle/mass";
+  EXPECT_TRUE(listed);
   root.remove("vehicle");
-  const SimulatorConfig c = loadSimulatorConfig(root);
-  EXPECT_DOUBLE_EQ(c.vehicle.mass, VehicleConfig{}.mass);
+  overrides.clear();
+  EXPECT_DOUBLE_EQ(loadSimulatorConfig(root, &overrides).vehicle.mass, VehicleConfig{}.mass);
+  for (const ConfigOverride& o : overrides) EXPECT_NE(o.key.rfind("vehicle/", 0), 0u) << o.key;
+}
+
+// The shipped YAML files (config/) hold the defaults of the core's Config structs: a key
+// whose value differs must be listed here with the reason, or the defaults are changed.
+TEST(Config, ShippedYamlAgreesWithTheStructDefaults) {
+  const std::map<std::string, std::string> reasons = {};  // key -> why the YAML differs
+  std::vector<ConfigOverride> overrides;
+  loadSimulatorConfigDir(SSMA_CONFIG_DIR, &overrides);
+  for (const ConfigOverride& o : overrides)
+    EXPECT_TRUE(reasons.count(o.key)) << o.key << ": the YAML says " << o.value << ", the default is "
+                                      << o.default_value << " (change the default, or give the reason here)";
 }
 
 TEST(Config, MalformedNumberNamesTheKey) {

@@ -14,7 +14,7 @@ struct CameraConfig {
   double rate = 10.0;              //!< Hz of sim time
   double mount_x = 0.60;           //!< m ahead of base_link
   double mount_y = 0.0;            //!< m
-  double mount_z = 0.80;           //!< m above base_link
+  double mount_z = 0.78;           //!< m above base_link (at axle height)
   /// m of ground between the front bumper and the bottom edge of the view, on flat
   /// ground; sets the camera's downward pitch (the paper: about 2 m).
   double view_start_ahead_of_bumper = 2.0;

@@ -6,6 +6,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "ssma_sim/simulator.h"
 
@@ -17,13 +18,22 @@ class ConfigError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// A key whose YAML value replaced a different default (values as text).
+struct ConfigOverride {
+  std::string key;  //!< full name, e.g. "world/hill_amplitude"
+  std::string default_value;
+  std::string value;
+};
+
 /// Overrides the defaults of SimulatorConfig with `root`, laid out as the sim node's
 /// private namespace: sim keys at the top, `world/`, `vehicle/`, `sensors/` and the
-/// `terrain_types` list. Throws ConfigError naming the first bad key.
-SimulatorConfig loadSimulatorConfig(const YAML::Node& root);
+/// `terrain_types` list. Throws ConfigError naming the first bad key. `overrides`, when
+/// given, receives every key whose value differs from its default (the terrain types have
+/// no defaults and are not listed).
+SimulatorConfig loadSimulatorConfig(const YAML::Node& root, std::vector<ConfigOverride>* overrides = nullptr);
 
 /// The same from the files of a config directory (terrain.yaml, world.yaml, vehicle.yaml,
 /// sensors.yaml, sim.yaml), merged as launch/sim.launch merges them.
-SimulatorConfig loadSimulatorConfigDir(const std::string& config_dir);
+SimulatorConfig loadSimulatorConfigDir(const std::string& config_dir, std::vector<ConfigOverride>* overrides = nullptr);
 
 }  // namespace ssma_sim

@@ -50,9 +50,9 @@ struct WorldConfig {
   double size_x = 100.0;            //!< m, extent along x (centred on the origin)
   double size_y = 100.0;            //!< m, extent along y
   double resolution = 0.25;         //!< m, heightfield and ground-truth grid spacing
-  double hill_amplitude = 3.0;      //!< m, amplitude of the rolling hills
-  double hill_wavelength = 35.0;    //!< m, dominant wavelength of the hills
-  int steep_mounds = 5;             //!< mounds whose flanks are too steep to climb
+  double hill_amplitude = 0.6;      //!< m, amplitude of the rolling hills (at most ~5 deg: slopes shift the accelerator less than the terrain)
+  double hill_wavelength = 40.0;    //!< m, dominant wavelength of the hills
+  int steep_mounds = 0;             //!< mounds whose flanks are too steep to climb (their No-Gos label any terrain low)
   double mound_height = 3.5;        //!< m
   double mound_slope_deg = 36.0;    //!< flank slope of a mound
   int patches = 45;                 //!< number of terrain patches (Voronoi cells)
