@@ -3,14 +3,32 @@
 import argparse
 import json
 import pathlib
+import re
 import sys
 
 import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "src"))
 
-from ssma_eval import pipeline  # noqa: E402
-from ssma_eval.pipeline import PipelineConfig, Stages, collect_results, recall_row, table2_markdown  # noqa: E402
+from ssma_eval import cli, pipeline  # noqa: E402
+from ssma_eval.scenario_report import (  # noqa: E402
+    label_words,
+    mask_words,
+    pose_gap_words,
+    retrained_words,
+    table2_markdown,
+    write_report,
+)
+from ssma_eval.scenario_results import (  # noqa: E402
+    PoseGaps,
+    collect_results,
+    label_kind,
+    mask_kind,
+    pose_gaps,
+    recall_row,
+    retrain_kind,
+)
+from ssma_eval.scenario_stages import PipelineConfig, Stages  # noqa: E402
 
 
 def parse(*argv):
@@ -127,20 +145,83 @@ def test_report_says_what_is_missing(tmp_path):
         "worlds": {"train-11": {"seed": 11, "sim": {"distance_m": 100.0, "nogo_events": {"traction": 2}}}},
         "git_commit": "abc",
     }
-    text = pipeline.write_report(tmp_path, summary).read_text()
+    text = write_report(tmp_path, summary).read_text()
     assert "| cnn | skipped | 0 | r |" in text
     assert "| train-11 | 11 | 100 | 2 |" in text
     assert text.count("Not produced") == 3  # Tables 1, 2 and 3
 
 
-def test_report_says_what_the_bev_datasets_lost_to_gaps_of_the_odometry(tmp_path):
-    bev = tmp_path / "bev"
-    bev.mkdir()
+def test_the_pipeline_module_keeps_its_names_and_the_command():
+    for name in pipeline.__all__:
+        assert hasattr(pipeline, name), name
+    assert (pipeline.PipelineConfig, pipeline.Stages) == (PipelineConfig, Stages)
+    assert (pipeline.collect_results, pipeline.write_report) == (collect_results, write_report)
+    args = cli.build_parser("scenario").parse_args(["scenario", "--quick", "--jobs", "1"])
+    assert args.run is pipeline.run and pipeline.config_from_args(args).jobs == 1
+
+
+def figures(text: str) -> list[str]:
+    """The numbers in a text, in order."""
+    return re.findall(r"\d+(?:\.\d+)?", text)
+
+
+def gappy_bevs(run_dir: pathlib.Path) -> None:
+    """Eval datasets with 2 + 1 gaps (4.4 + 1.0 s, 44 + 9 frames without pose); train ones without."""
     for name, count, seconds, frames in (("eval-31", 2, 4.4, 44), ("eval-32", 1, 1.0, 9)):
         meta = {"odometry_gaps": {"count": count, "total_s": seconds}, "frames_without_pose": frames}
-        (bev / f"{name}.json").write_text(json.dumps(meta))
-    (bev / "train-11.json").write_text(json.dumps({"odometry_gaps": {"count": 0, "total_s": 0.0}}))
-    (bev / "train-12.json").write_text(json.dumps({"samples": 3}))  # written before the gaps were recorded
+        write(run_dir / "bev" / f"{name}.json", meta)
+    write(run_dir / "bev" / "train-11.json", {"odometry_gaps": {"count": 0, "total_s": 0.0}, "frames_without_pose": 7})
+    write(run_dir / "bev" / "train-12.json", {"samples": 3})  # written before the gaps were recorded
+
+
+def test_pose_gaps_add_up_the_datasets_of_one_kind(tmp_path):
+    gappy_bevs(tmp_path)
+    assert pose_gaps(tmp_path, "eval") == PoseGaps(gaps=3, seconds=pytest.approx(5.4), frames=53, max_gap=0.5)
+    assert pose_gaps(tmp_path, "train") == (0, 0.0, 7, 0.5)  # train-12 says nothing: adds nothing
+    assert pose_gaps(tmp_path, "ssl") == (0, 0, 0, 0.5)  # no dataset: PoseTrack's default threshold
+    write(tmp_path / "bev" / "eval-33.json", {"odometry_gaps": {"count": 1, "total_s": 2.0, "max_gap_s": 1.0}})
+    assert pose_gaps(tmp_path, "eval") == (4, pytest.approx(7.4), 53, 1.0)  # the threshold the datasets say
+
+
+def test_pose_gap_words_carry_the_figures():
+    assert figures(pose_gap_words(PoseGaps(3, 5.44, 53, 0.5))) == ["3", "0.5", "5.4", "53"]
+    assert figures(pose_gap_words(PoseGaps(1, 0.6, 2, 0.75))) == ["1", "0.75", "0.6", "2"]
+    assert figures(pose_gap_words(PoseGaps(0, 0.0, 7, 0.5))) == ["0.5"]  # no gap: only the threshold
+
+
+def test_mask_kind_is_the_evaluation_datasets_one(tmp_path):
+    assert mask_kind(tmp_path) == "mixed"  # no evaluation dataset: neither
+    write(tmp_path / "bev" / "eval-31.json", {})  # does not say: planar
+    write(tmp_path / "bev" / "eval-32.json", {"masks": "planar"})
+    write(tmp_path / "bev" / "train-11.json", {"masks": "terrain ray cast"})  # not an evaluation dataset
+    assert mask_kind(tmp_path) == "planar"
+    write(tmp_path / "bev" / "eval-31.json", {"masks": "terrain ray cast"})
+    assert mask_kind(tmp_path) == "mixed"
+    write(tmp_path / "bev" / "eval-32.json", {"masks": "terrain ray cast"})
+    assert mask_kind(tmp_path) == "terrain ray cast"
+
+
+def test_label_and_retrain_kinds_are_the_self_supervised_drives(tmp_path):
+    assert (label_kind(tmp_path), retrain_kind(tmp_path)) == ("planar", "head")  # no metrics: runs before the options
+    write(tmp_path / "ssl" / "metrics.json", {"projection_config": {"camera_rays": False}, "ssl_config": {}})
+    assert (label_kind(tmp_path), retrain_kind(tmp_path)) == ("planar", "head")
+    metrics = {"projection_config": {"camera_rays": True}, "ssl_config": {"retrain": "fuse"}}
+    write(tmp_path / "ssl" / "metrics.json", metrics)
+    assert (label_kind(tmp_path), retrain_kind(tmp_path)) == ("camera rays", "fuse")
+
+
+def test_each_kind_has_words_of_its_own():
+    masks = {k: mask_words(k) for k in ("terrain ray cast", "planar", "mixed")}
+    assert len(set(masks.values())) == 3
+    assert "6-DoF" in masks["terrain ray cast"] and "6-DoF" not in masks["planar"] and "flat" in masks["planar"]
+    labels = {k: label_words(k) for k in ("camera rays", "planar")}
+    assert len(set(labels.values())) == 2 and "6-DoF" in labels["camera rays"] and "planar" in labels["planar"]
+    retrained = {k: retrained_words(k) for k in ("classifier", "fuse", "head", "other")}
+    assert len(set(retrained.values())) == 4 and "'other'" in retrained["other"]
+
+
+def test_report_words_the_figures_and_kinds_of_its_run(tmp_path):
+    gappy_bevs(tmp_path)
     row = {"low": 1.0, "medium": 2.0, "high": 3.0, "mean": 2.0}
     summary = {
         "config": json.loads(json.dumps(PipelineConfig().__dict__)),
@@ -149,18 +230,17 @@ def test_report_says_what_the_bev_datasets_lost_to_gaps_of_the_odometry(tmp_path
         "worlds": {},
         "table2": {m: {"cnn": row, "lstm": row, "combined": row} for m in ("weak", "full")},
     }
-    text = pipeline.write_report(tmp_path, summary).read_text()
-    assert "evaluation drives had 3 gaps of the recorded odometry longer than 0.5 s (5.4 s in all)" in text
-    assert "53 camera frames had no pose (in them, or outside the odometry's span) and are not used" in text
-    assert "the train drives: no gap of the recorded odometry" in text
-    assert "takes the class under the cell's flat point" in text  # datasets that do not say: planar
+    text = write_report(tmp_path, summary).read_text()
+    (line,) = [line for line in text.splitlines() if "odometry" in line]
+    # frame spacing; the eval drives' gaps, threshold, seconds, frames; the train drives' threshold
+    assert figures(line) == ["0.25", "3", "0.5", "5.4", "53", "0.5"] and "5.4 s" in line
+    assert mask_words("planar") in text and label_words("planar") in text and retrained_words("head") in text
     for name in ("eval-31", "eval-32"):
-        meta = json.loads((bev / f"{name}.json").read_text())
-        (bev / f"{name}.json").write_text(json.dumps({**meta, "masks": "terrain ray cast"}))
-    text = pipeline.write_report(tmp_path, summary).read_text()
-    assert "takes the class where the cell's camera ray meets the terrain" in text
-    assert "at the footprint's planar place in each frame" in text  # train-ssl did not say: planar
-    (tmp_path / "ssl").mkdir()
-    (tmp_path / "ssl" / "metrics.json").write_text(json.dumps({"projection_config": {"camera_rays": True}}))
-    text = pipeline.write_report(tmp_path, summary).read_text()
-    assert "on the cells whose camera rays meet the footprint under the 6-DoF poses" in text
+        meta = json.loads((tmp_path / "bev" / f"{name}.json").read_text())
+        write(tmp_path / "bev" / f"{name}.json", {**meta, "masks": "terrain ray cast"})
+    metrics = {"projection_config": {"camera_rays": True}, "ssl_config": {"retrain": "fuse"}}
+    write(tmp_path / "ssl" / "metrics.json", metrics)
+    text = write_report(tmp_path, summary).read_text()
+    assert mask_words("terrain ray cast") in text and mask_words("planar") not in text
+    assert label_words("camera rays") in text and label_words("planar") not in text
+    assert retrained_words("fuse") in text and retrained_words("head") not in text

@@ -1,0 +1,217 @@
+"""The scenario's report.md: write_report, Table 2 in Markdown (table2_markdown), and the
+words for the figures of :mod:`ssma_eval.scenario_results` (pose_gap_words, mask_words,
+label_words, retrained_words)."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+from ssma_eval.scenario_results import (
+    CLASSES,
+    PAPER_TABLE2,
+    PoseGaps,
+    label_kind,
+    mask_kind,
+    pose_gaps,
+    read_json,
+    retrain_kind,
+    snapshot_order,
+)
+
+
+def _cell(v) -> str:
+    return "—" if v is None else f"{v:.2f}"
+
+
+def table2_markdown(table2: dict) -> str:
+    head = (
+        "| Mobility | weak: Supervised CNN | weak: Supervised LSTM | weak: Combined SSL "
+        "| full: Supervised CNN | full: Supervised LSTM | full: Combined SSL |\n"
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |\n"
+    )
+    lines = []
+    for i, key in enumerate((*CLASSES, "mean")):
+        cells = []
+        for masks in ("weak", "full"):
+            for model in ("cnn", "lstm", "combined"):
+                ours = (table2.get(masks, {}).get(model) or {}).get(key)
+                cells.append(f"{_cell(ours)} ({PAPER_TABLE2[masks][model][i]:.2f})")
+        name = "**MEAN**" if key == "mean" else key.capitalize()
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return head + "\n".join(lines) + "\n"
+
+
+#: ssl_config.retrain of train-ssl's metrics -> what Table 2's combined column is
+RETRAINED = {
+    "classifier": "a fresh classifier (the supervised CNN's last, 1x1 layer, re-initialised) over the "
+    "rest of the supervised CNN, frozen (trained on the train worlds' ground truth, never on the "
+    "evaluation worlds)",
+    "fuse": "a fresh fusion layer and classifier over the supervised CNN's feature blocks and 1x1 reductions, frozen",
+    "head": "a fresh head (1x1 reductions, fusion layer, classifier) over the supervised CNN's "
+    "MobileNetV2 feature blocks, frozen",
+}
+
+
+def retrained_words(retrain: str) -> str:
+    """What Table 2's combined column is, from :func:`~ssma_eval.scenario_results.retrain_kind`."""
+    return RETRAINED.get(retrain, f"the head's {retrain!r} part")
+
+
+def label_words(kind: str) -> str:
+    """Where the self-supervised labels went, from :func:`~ssma_eval.scenario_results.label_kind`."""
+    if kind == "camera rays":
+        return "on the cells whose camera rays meet the footprint under the 6-DoF poses"
+    return "at the footprint's planar place in each frame"
+
+
+def pose_gap_words(g: PoseGaps) -> str:
+    """The odometry's gaps, from :func:`~ssma_eval.scenario_results.pose_gaps`."""
+    if not g.gaps:
+        return f"no gap of the recorded odometry longer than {g.max_gap:g} s"
+    return (
+        f"{g.gaps} gap{'s' if g.gaps > 1 else ''} of the recorded odometry longer than {g.max_gap:g} s "
+        f"({g.seconds:.1f} s in all); {g.frames} camera frames had no pose (in them, or outside the odometry's span) "
+        "and are not used"
+    )
+
+
+def mask_words(kind: str) -> str:
+    """Where a mask takes each cell's class, from :func:`~ssma_eval.scenario_results.mask_kind`."""
+    if kind == "terrain ray cast":
+        return (
+            "the class where the cell's camera ray meets the terrain, under the vehicle's 6-DoF "
+            "ground-truth pose and the world's heights"
+        )
+    if kind == "planar":
+        return "the class under the cell's flat point, with the vehicle's planar pose (flat ground)"
+    return "cast onto the terrain's heights where the world has them, else under the flat point"
+
+
+def relpath(run_dir: pathlib.Path, path: pathlib.Path) -> str:
+    return os.path.relpath(path, run_dir)
+
+
+def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
+    """report.md: the paper's tables and figures regenerated from this run's files."""
+    r = []
+    cfg = summary["config"]
+    r.append("# SSMA scenario report\n")
+    r.append(
+        f"Run `{run_dir.name}`, commit `{summary.get('git_commit') or 'unknown'}`"
+        f"{' (modified)' if summary.get('git_dirty') else ''}, {summary['wall_time_s']:.0f} s wall. "
+        f"Worlds of {cfg['duration']:g} s of sim time each: train {list(cfg['train_seeds'])}, "
+        f"camera-less LSTM training {list(cfg.get('proprio_seeds', []))}, "
+        f"self-supervised drive {cfg['ssl_seed']} ({cfg.get('ssl_duration', cfg['duration']):g} s), "
+        f"evaluation {list(cfg['eval_seeds'])} "
+        "(no model trains on an evaluation world). Paper values in parentheses.\n"
+    )
+    fp = summary.get("fingerprint") or {}
+    col = summary.get("collection") or {}
+    if fp:
+        lost = col.get("lost_messages")
+        r.append(
+            f"Fingerprint of the inputs `{(fp.get('sha256') or '')[:16]}` (code `{(fp.get('git_commit') or 'unknown')[:12]}`"
+            f"{', modified' if fp.get('git_dirty') else ''}, config `{fp.get('config_sha256', '')[:12]}`, "
+            f"settings `{fp.get('settings_sha256', '')[:12]}`, bags: "
+            + ", ".join(f"{n} `{(h or 'none')[:12]}`" for n, h in (fp.get("bags_sha256") or {}).items())
+            + "). "
+            + ("Nothing was lost: every message the simulators published is in their bags. " if lost == 0 else "")
+            + (f"**{lost} messages the simulators published are missing from their bags.** " if lost else "")
+            + (
+                "Every drive stayed in lockstep with its driver: the same fingerprint gives the same figures.\n"
+                if col.get("reproducible")
+                else "**Some drive ran without its driver for a while: this run does not repeat exactly.**\n"
+            )
+        )
+    r.append("## Stages\n")
+    r.append("| stage | status | wall s | note |\n| --- | --- | ---: | --- |")
+    for name, st in summary["stages"].items():
+        note = st.get("reason") or (f"see {st['log']}" if st.get("log") else "")
+        r.append(f"| {name} | {st['status']} | {st['wall_s']:.0f} | {note} |")
+    r.append("")
+    worlds = summary.get("worlds") or {}
+    if worlds:
+        r.append("## Drives\n")
+        r.append("| world | seed | distance m | traction No-Go | torque No-Go | real-time factor |")
+        r.append("| --- | ---: | ---: | ---: | ---: | ---: |")
+        for name, w in worlds.items():
+            sim = w.get("sim") or {}
+            nogo = sim.get("nogo_events") or {}
+            r.append(
+                f"| {name} | {w.get('seed')} | {sim.get('distance_m', float('nan')):.0f} | {nogo.get('traction', '—')} "
+                f"| {nogo.get('torque', '—')} | {sim.get('real_time_factor', float('nan')):.1f} |"
+            )
+        r.append("")
+    r.append("## Table 1: proprioceptive LSTM on held-out worlds\n")
+    table1 = run_dir / "lstm" / "model" / "confusion.md"
+    if table1.is_file():
+        r.append(
+            "Windows of the self-supervised and evaluation worlds, labeled by the Go/No-Go labeler "
+            "(eq. 1-5), classified by the LSTM trained on the train and camera-less worlds; rows the "
+            "labeler's class, "
+            "values percent of the row. Paper: mean recall 86.74 %.\n"
+        )
+        r.append(table1.read_text().strip() + "\n")
+        r.append(f"![Fig. 13: LSTM loss]({relpath(run_dir, run_dir / 'lstm' / 'model' / 'loss.png')})\n")
+    else:
+        r.append("Not produced (see the lstm stage).\n")
+    r.append("## Table 2: per-class recall (%) on the evaluation worlds\n")
+    if "table2" in summary:
+        r.append(table2_markdown(summary["table2"]))
+        r.append(
+            "What is scored against what:\n\n"
+            "- *Supervised CNN*: the segmentation CNN trained on the train worlds' ground-truth "
+            "masks, on the evaluation worlds' BEV images, against their full masks (every visible "
+            "cell's ground-truth class) and their weak masks (coarse hand-drawn-like annotation, "
+            "unlabeled gaps not scored); pixels counted. A cell of either mask takes "
+            f"{mask_words(mask_kind(run_dir))}.\n"
+            "- *Supervised LSTM*: the LSTM's online estimates along the evaluation drives, each "
+            "against the ground-truth class (full) or the weak annotation (weak) under the vehicle's "
+            "footprint at the estimate's time (see `ssma score-lstm --help`).\n"
+            f"- *Combined self-supervised*: {retrained_words(retrain_kind(run_dir))} trained online during the "
+            "self-supervised drive from LSTM labels projected with their delay, "
+            f"{label_words(label_kind(run_dir))} (the moving average of its weights at the end of the drive), "
+            "on the same evaluation BEVs and masks as the supervised CNN.\n"
+            "- Both CNNs predict each BEV as the mean of its softmax and its mirror image's, mirrored "
+            "back (as visual_node does).\n"
+            f"- The evaluation BEVs are one frame per {cfg.get('eval_spacing', 0.25)} m driven; the "
+            f"evaluation drives had {pose_gap_words(pose_gaps(run_dir, 'eval'))} (the train drives: "
+            f"{pose_gap_words(pose_gaps(run_dir, 'train'))}).\n"
+        )
+    else:
+        r.append("Not produced (see the cnn, ssl and lstm-score stages).\n")
+    curve = run_dir / "ssl" / "learning_speed.png"
+    if curve.is_file():
+        minutes = (summary.get("ssl") or {}).get("minutes_to_90pct")
+        ssl_metrics = read_json(run_dir / "ssl" / "metrics.json") or {}
+        scored = ssl_metrics.get("curve_frames", ssl_metrics.get("val_frames"))
+        r.append("## Learning speed of the online head\n")
+        r.append(
+            f"Minutes of driving to reach 90 % of the final recall: {minutes} (target <= 5). Each point "
+            f"of the curve scores the head of that minute on {scored} evenly spaced frames of the "
+            f"{ssl_metrics.get('val_frames')} validation frames; 90 % of its last point is the mark.\n\n"
+            f"![learning speed]({relpath(run_dir, curve)})\n"
+        )
+    overlays = sorted((run_dir / "ssl").glob("overlay_*.png")) or sorted((run_dir / "cnn").glob("overlay_*.png"))
+    if overlays:
+        r.append("## Fig. 19: BEV images with the estimated mobility (red low, yellow medium, green high)\n")
+        r.append(" ".join(f"![overlay]({relpath(run_dir, p)})" for p in overlays[:6]) + "\n")
+    r.append("## Table 3: maps against the ground truth\n")
+    table3 = run_dir / "map" / "table3.md"
+    if table3.is_file():
+        r.append(table3.read_text().strip() + "\n")
+        image = run_dir / "map" / "map_vs_gt.png"
+        if image.is_file():
+            r.append(f"![maps against the ground truth]({relpath(run_dir, image)})\n")
+    else:
+        r.append("Not produced (see the map stage).\n")
+    snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"), key=snapshot_order)
+    if snaps:
+        r.append("## rviz snapshots of the self-supervised drive\n")
+        r.append(" ".join(f"![rviz]({relpath(run_dir, p)})" for p in snaps) + "\n")
+    path = run_dir / "report.md"
+    tmp = path.with_name(".report.md.tmp")
+    tmp.write_text("\n".join(r) + "\n")
+    os.replace(tmp, path)
+    return path
