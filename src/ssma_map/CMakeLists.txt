@@ -26,11 +26,11 @@ add_library(ssma_map_core
   src/class_grid.cpp
   src/config_loader.cpp)
 target_include_directories(ssma_map_core PUBLIC include ${OCTOMAP_INCLUDE_DIRS} ${EIGEN3_INCLUDE_DIRS})
-target_link_libraries(ssma_map_core PUBLIC ${OCTOMAP_LIBRARIES} yaml-cpp ${OpenCV_LIBS})
+target_link_libraries(ssma_map_core PUBLIC ssma_config ${OCTOMAP_LIBRARIES} yaml-cpp ${OpenCV_LIBS})
 
-add_executable(map_node src/ros/map_node.cpp src/ros/map_ros.cpp src/ros/map_ros_config.cpp src/ros/xmlrpc_yaml.cpp)
+add_executable(map_node src/ros/map_node.cpp src/ros/map_ros.cpp src/ros/map_ros_config.cpp)
 target_include_directories(map_node PRIVATE src/ros ${catkin_INCLUDE_DIRS})
-target_link_libraries(map_node ssma_map_core ${catkin_LIBRARIES})
+target_link_libraries(map_node ssma_map_core ssma_config_ros ${catkin_LIBRARIES})
 add_dependencies(map_node ${catkin_EXPORTED_TARGETS})
 
 add_executable(map_bench src/tools/map_bench.cpp)
@@ -38,7 +38,8 @@ target_link_libraries(map_bench ssma_map_core)
 
 if(CATKIN_ENABLE_TESTING)
   catkin_add_gtest(test_ssma_map_core test/test_mobility_octree.cpp test/test_mobility_map.cpp
-    test/test_point_cloud.cpp test/test_config.cpp test/test_map_file_kill.cpp)
+    test/test_point_cloud.cpp test/test_config.cpp test/test_map_file_kill.cpp src/ros/map_ros_config.cpp)
+  target_include_directories(test_ssma_map_core PRIVATE src/ros)
   target_link_libraries(test_ssma_map_core ssma_map_core gtest_main)
   target_compile_definitions(test_ssma_map_core PRIVATE SSMA_CONFIG_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../config")
 endif()

@@ -30,11 +30,11 @@ add_library(ssma_sim_core
   src/camera_model.cpp
   src/terrain_renderer.cpp)
 target_include_directories(ssma_sim_core PUBLIC include ${BULLET_INCLUDE_DIRS} ${EIGEN3_INCLUDE_DIRS})
-target_link_libraries(ssma_sim_core PUBLIC ${BULLET_LIBRARIES} yaml-cpp ${OpenCV_LIBS} OpenGL::OpenGL OpenGL::EGL)
+target_link_libraries(ssma_sim_core PUBLIC ssma_config ${BULLET_LIBRARIES} yaml-cpp ${OpenCV_LIBS} OpenGL::OpenGL OpenGL::EGL)
 
-add_executable(sim_node src/ros/sim_node.cpp src/ros/sim_ros.cpp src/ros/bag_recorder.cpp src/ros/xmlrpc_yaml.cpp)
+add_executable(sim_node src/ros/sim_node.cpp src/ros/sim_ros.cpp src/ros/bag_recorder.cpp)
 target_include_directories(sim_node PRIVATE src/ros ${catkin_INCLUDE_DIRS})
-target_link_libraries(sim_node ssma_sim_core ${catkin_LIBRARIES})
+target_link_libraries(sim_node ssma_sim_core ssma_config_ros ${catkin_LIBRARIES})
 add_dependencies(sim_node ${catkin_EXPORTED_TARGETS})
 
 # Loopback-only sockets for every process of the workspace (scripts/env.sh preloads it).

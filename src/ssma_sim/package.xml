@@ -7,6 +7,7 @@
   <license>BSD-3-Clause</license>
   <buildtool_depend>catkin</buildtool_depend>
   <depend>roscpp</depend>
+  <depend>ssma_config</depend>
   <depend>rosgraph_msgs</depend>
   <depend>std_msgs</depend>
   <depend>sensor_msgs</depend>

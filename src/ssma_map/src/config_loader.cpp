@@ -8,100 +8,17 @@
 namespace ssma_map {
 
 namespace {
-std::string fmt(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%g", v);
-  return buf;
-}
+std::string fmt(double v) { return YamlReader::format(v); }
 }  // namespace
 
-YamlReader::YamlReader(const YAML::Node& node, std::string prefix) : node_(node), prefix_(std::move(prefix)) {
-  if (node_ && !node_.IsNull() && !node_.IsMap()) throw ConfigError(prefix_ + ": expected a map of parameters");
-}
-
-std::string YamlReader::text(const std::string& key) const {
-  const YAML::Node n = node_[key];
-  return n.IsScalar() ? n.Scalar() : "<" + std::string(n.IsSequence() ? "list" : "map") + ">";
-}
-
-void YamlReader::number(const std::string& key, double* v, double lo, double hi) {
-  known_.insert(key);
-  if (!node_ || !node_.IsMap() || !node_[key]) return;
-  double x;
-  try {
-    x = node_[key].as<double>();
-  } catch (const YAML::Exception&) {
-    throw ConfigError(name(key) + ": expected a number, got '" + text(key) + "'");
-  }
-  if (!std::isfinite(x) || x < lo || x > hi)
-    throw ConfigError(name(key) + ": " + text(key) + " is outside [" + fmt(lo) + ", " + fmt(hi) + "]");
-  *v = x;
-}
-
-void YamlReader::integer(const std::string& key, int* v, int lo, int hi) {
-  double d = *v;
-  number(key, &d, lo, hi);
-  if (d != std::floor(d)) throw ConfigError(name(key) + ": expected an integer, got '" + text(key) + "'");
-  *v = static_cast<int>(d);
-}
-
-void YamlReader::boolean(const std::string& key, bool* v) {
-  known_.insert(key);
-  if (!node_ || !node_.IsMap() || !node_[key]) return;
-  try {
-    *v = node_[key].as<bool>();
-  } catch (const YAML::Exception&) {
-    throw ConfigError(name(key) + ": expected true or false, got '" + text(key) + "'");
-  }
-}
-
-void YamlReader::string(const std::string& key, std::string* v, bool required_non_empty) {
-  known_.insert(key);
-  if (node_ && node_.IsMap() && node_[key]) {
-    if (!node_[key].IsScalar()) throw ConfigError(name(key) + ": expected a string");
-    *v = node_[key].as<std::string>();
-  }
-  if (required_non_empty && v->empty()) throw ConfigError(name(key) + ": must not be empty");
-}
-
-void YamlReader::triple(const std::string& key, std::array<double, 3>* v, double lo, double hi) {
-  known_.insert(key);
-  if (!node_ || !node_.IsMap() || !node_[key]) return;
-  const YAML::Node n = node_[key];
-  const std::string what = name(key) + ": expected a list of three numbers in [" + fmt(lo) + ", " + fmt(hi) + "]";
-  if (!n.IsSequence() || n.size() != 3) throw ConfigError(what);
-  for (int i = 0; i < 3; ++i) {
-    double x;
-    try {
-      x = n[i].as<double>();
-    } catch (const YAML::Exception&) {
-      throw ConfigError(what);
-    }
-    if (!std::isfinite(x) || x < lo || x > hi) throw ConfigError(what);
-    (*v)[i] = x;
-  }
-}
-
-YAML::Node YamlReader::child(const std::string& key) {
-  known_.insert(key);
-  return node_ && node_.IsMap() ? node_[key] : YAML::Node();
-}
-
-void YamlReader::rejectUnknown() const {
-  if (!node_ || !node_.IsMap()) return;
-  for (const auto& kv : node_) {
-    const std::string k = kv.first.as<std::string>();
-    if (!known_.count(k)) throw ConfigError(name(k) + ": unknown parameter");
-  }
-}
-
-MapConfig loadMapConfig(const YAML::Node& root, const std::set<std::string>& other_keys) {
+MapConfig loadMapConfig(const YAML::Node& root, const std::set<std::string>& other_keys,
+                        std::vector<ConfigOverride>* overrides) {
   MapConfig c;
-  YamlReader top(root, "");
+  YamlReader top(root, "", overrides);
   for (const auto& k : other_keys) top.allow(k);
   top.number("resolution", &c.resolution, 0.01, 2.0);
 
-  YamlReader o(top.child("occupancy"), "occupancy");
+  YamlReader o = top.sub("occupancy");
   OccupancyConfig& oc = c.occupancy;
   o.number("prob_hit", &oc.prob_hit, 0.5001, 0.9999);
   o.number("prob_miss", &oc.prob_miss, 0.0001, 0.4999);
@@ -111,7 +28,7 @@ MapConfig loadMapConfig(const YAML::Node& root, const std::set<std::string>& oth
   o.boolean("mark_unknown_free", &oc.mark_unknown_free);
   o.rejectUnknown();
 
-  YamlReader f(top.child("fusion"), "fusion");
+  YamlReader f = top.sub("fusion");
   FusionConfig& fc = c.fusion;
   f.triple("class_prior", &fc.class_prior, 1e-3, 1.0);
   if (std::fabs(fc.class_prior[0] + fc.class_prior[1] + fc.class_prior[2] - 1.0) > 1e-3)
@@ -128,7 +45,7 @@ MapConfig loadMapConfig(const YAML::Node& root, const std::set<std::string>& oth
   f.integer("prune_tolerance", &fc.prune_tolerance, 0, 32);
   f.rejectUnknown();
 
-  YamlReader fp(top.child("footprint"), "footprint");
+  YamlReader fp = top.sub("footprint");
   FootprintConfig& fpc = c.footprint;
   fp.number("length", &fpc.length, 0.01, 20.0);
   fp.number("width", &fpc.width, 0.01, 20.0);
@@ -136,7 +53,7 @@ MapConfig loadMapConfig(const YAML::Node& root, const std::set<std::string>& oth
   fp.number("base_height", &fpc.base_height, -5.0, 5.0);
   fp.rejectUnknown();
 
-  YamlReader g(top.child("grid"), "grid");
+  YamlReader g = top.sub("grid");
   GridConfig& gc = c.grid;
   g.number("resolution", &gc.resolution, 0.01, 10.0);
   g.number("anchor_x", &gc.anchor_x, -1e6, 1e6);
@@ -158,14 +75,15 @@ MapConfig loadMapConfig(const YAML::Node& root, const std::set<std::string>& oth
   return c;
 }
 
-MapConfig loadMapConfigFile(const std::string& path, const std::set<std::string>& other_keys) {
+MapConfig loadMapConfigFile(const std::string& path, const std::set<std::string>& other_keys,
+                            std::vector<ConfigOverride>* overrides) {
   YAML::Node root;
   try {
     root = YAML::LoadFile(path);
   } catch (const YAML::Exception& e) {
     throw ConfigError(path + ": " + e.what());
   }
-  return loadMapConfig(root, other_keys);
+  return loadMapConfig(root, other_keys, overrides);
 }
 
 }  // namespace ssma_map

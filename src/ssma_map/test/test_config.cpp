@@ -1,6 +1,9 @@
 // config/map.yaml and the validation of map parameters.
 #include <gtest/gtest.h>
 
+#include <map>
+
+#include "map_ros_config.h"
 #include "ssma_map/config_loader.h"
 
 using namespace ssma_map;
@@ -17,23 +20,38 @@ std::string errorOf(const std::string& yaml, const std::set<std::string>& other 
 }  // namespace
 
 TEST(MapConfig, RepositoryFileLoads) {
-  // map_node's own keys (src/ros/map_ros_config.cpp nodeConfigKeys; the core does not link the node).
-  const std::set<std::string> node_keys = {
-      "map_frame",       "publish_rate", "tf_timeout",    "sensor_frame",   "map_path", "load_path",  "resume",
-      "autosave_period", "visual",       "max_stamp_age", "max_stamp_lead", "markers",  "acknowledge"};
   MapConfig c;
-  ASSERT_NO_THROW(c = loadMapConfigFile(std::string(SSMA_CONFIG_DIR) + "/map.yaml", node_keys));
+  ASSERT_NO_THROW(c = loadMapConfigFile(std::string(SSMA_CONFIG_DIR) + "/map.yaml", nodeConfigKeys()));
   EXPECT_DOUBLE_EQ(c.resolution, 0.1);
   EXPECT_GT(c.fusion.proprio_weight, c.fusion.visual_weight);
   EXPECT_GE(c.grid.resolution, c.resolution);
 }
 
-TEST(MapConfig, EmptyYamlGivesTheDefaults) {
-  const MapConfig c = loadMapConfig(YAML::Load("{}"));
+TEST(MapConfig, AKeyOverridesItsDefaultAndAMissingKeyKeepsIt) {
   const MapConfig d;
-  EXPECT_EQ(c.resolution, d.resolution);
-  EXPECT_EQ(c.fusion.visual_weight, d.fusion.visual_weight);
-  EXPECT_EQ(c.grid.cost, d.grid.cost);
+  std::vector<ConfigOverride> overrides;
+  const MapConfig c = loadMapConfig(YAML::Load("{fusion: {visual_weight: 0.123}}"), {}, &overrides);
+  EXPECT_EQ(c.fusion.visual_weight, 0.123);
+  ASSERT_NE(d.fusion.visual_weight, 0.123);
+  ASSERT_EQ(overrides.size(), 1u);
+  EXPECT_EQ(overrides[0].key, "fusion/visual_weight");
+  const MapConfig e = loadMapConfig(YAML::Load("{}"));
+  EXPECT_EQ(e.resolution, d.resolution);
+  EXPECT_EQ(e.fusion.visual_weight, d.fusion.visual_weight);
+  EXPECT_EQ(e.grid.cost, d.grid.cost);
+}
+
+// config/map.yaml holds MapConfig's and map_node's defaults: a key whose value differs must be
+// listed here with the reason, or the default is changed.
+TEST(MapConfig, ShippedYamlAgreesWithTheStructDefaults) {
+  const std::map<std::string, std::string> reasons = {};  // key -> why the YAML differs
+  const YAML::Node root = YAML::LoadFile(std::string(SSMA_CONFIG_DIR) + "/map.yaml");
+  std::vector<ConfigOverride> overrides;
+  loadMapConfig(root, nodeConfigKeys(), &overrides);
+  loadNodeConfig(root, &overrides);
+  for (const ConfigOverride& o : overrides)
+    EXPECT_TRUE(reasons.count(o.key)) << o.key << ": the YAML says " << o.value << ", the default is "
+                                      << o.default_value << " (change the default, or give the reason here)";
 }
 
 TEST(MapConfig, BadKeysAreNamedInFull) {

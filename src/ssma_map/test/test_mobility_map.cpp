@@ -56,6 +56,15 @@ BevGrid bevGrid(int rows, int cols, const std::vector<float>& probs, double x_mi
   return g;
 }
 
+// A grid of the tree's columns (0.1 m, anchored on column centres): one cell a column, so the
+// tests below can address single columns (the shipped grid is the ground truth's 0.25 m).
+MapConfig columnGrid() {
+  MapConfig c;
+  c.grid.resolution = c.resolution;
+  c.grid.anchor_x = c.grid.anchor_y = 0.5 * c.resolution;
+  return c;
+}
+
 std::string tempDir(const std::string& name) {
   const auto dir = std::filesystem::temp_directory_path() / ("ssma_map_test_" + name + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
@@ -66,7 +75,7 @@ std::string tempDir(const std::string& name) {
 }  // namespace
 
 TEST(MobilityMap, ProprioceptiveEvidenceGivesItsClassUnderTheFootprint) {
-  MobilityMap map;
+  MobilityMap map(columnGrid());
   const size_t n = map.addProprioceptive(pose(1.0, 2.0, 0.17, 0.5), {0.8f, 0.15f, 0.05f});
   EXPECT_NEAR(static_cast<double>(n), 1.30 * 0.77 / 0.01, 12.0);  // footprint area in columns
   const ClassGrid g = map.classGrid(map.exploredGridSpec());
@@ -159,7 +168,7 @@ TEST(MobilityMap, EvidenceGoesToTheOccupiedGroundVoxel) {
 }
 
 TEST(MobilityMap, CostGridWeighsClassCosts) {
-  MapConfig c;
+  MapConfig c = columnGrid();
   MobilityMap expected(c);
   expected.addProprioceptive(pose(0, 0, 0.17, 0), {0.8f, 0.15f, 0.05f});
   ClassGrid g = expected.classGrid(expected.exploredGridSpec());
@@ -290,7 +299,7 @@ TEST(MobilityMap, BadMapFilesAreRefusedWithTheirNameAndWhatIsWrong) {
 }
 
 TEST(MobilityMap, ExportedClassGridHasTheGroundTruthLayout) {
-  MobilityMap map;
+  MobilityMap map(columnGrid());
   map.addProprioceptive(pose(0.0, 0.0, 0.17, 0.0), {0.9f, 0.05f, 0.05f});  // low at y = 0
   map.addProprioceptive(pose(0.0, 3.0, 0.17, 0.0), {0.05f, 0.05f, 0.9f});  // high at y = 3
   const ClassGrid g = map.classGrid(map.exploredGridSpec());

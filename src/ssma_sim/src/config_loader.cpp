@@ -1,138 +1,20 @@
 #include "ssma_sim/config_loader.h"
 
-#include <cmath>
-#include <functional>
+#include <array>
 #include <set>
 
 namespace ssma_sim {
 
 namespace {
 
-/// Reads the keys of one YAML map into struct fields; remembers which it knew so
-/// that a misspelt key is reported instead of silently ignored.
-class Reader {
- public:
-  /// `overrides`, when given, collects every key whose value differs from the default it replaces.
-  Reader(const YAML::Node& node, std::string prefix, std::vector<ConfigOverride>* overrides = nullptr)
-      : node_(node), prefix_(std::move(prefix)), overrides_(overrides) {
-    if (node_ && !node_.IsMap()) throw ConfigError(prefix_ + ": expected a map of parameters");
-  }
+using ssma_config::YamlReader;
 
-  void number(const std::string& key, double* v, double lo, double hi) {
-    known_.insert(key);
-    if (!node_ || !node_[key]) return;
-    double x;
-    try {
-      x = node_[key].as<double>();
-    } catch (const YAML::Exception&) {
-      throw ConfigError(name(key) + ": expected a number, got '" + text(key) + "'");
-    }
-    if (!std::isfinite(x) || x < lo || x > hi)
-      throw ConfigError(name(key) + ": " + text(key) + " is outside [" + fmt(lo) + ", " + fmt(hi) + "]");
-    if (x != *v) note(key, fmt(*v), fmt(x));
-    *v = x;
-  }
-  void positive(const std::string& key, double* v, double hi = 1e9) { number(key, v, 1e-9, hi); }
-  void integer(const std::string& key, int* v, int lo, int hi) {
-    double d = *v;
-    number(key, &d, lo, hi);
-    if (d != std::floor(d)) throw ConfigError(name(key) + ": expected an integer, got '" + text(key) + "'");
-    *v = static_cast<int>(d);
-  }
-  void seed(const std::string& key, uint64_t* v) {
-    double d = static_cast<double>(*v);
-    number(key, &d, 0, 9.0e15);
-    if (d != std::floor(d)) throw ConfigError(name(key) + ": expected a non-negative integer");
-    *v = static_cast<uint64_t>(d);
-  }
-  void boolean(const std::string& key, bool* v) {
-    known_.insert(key);
-    if (!node_ || !node_[key]) return;
-    bool b;
-    try {
-      b = node_[key].as<bool>();
-    } catch (const YAML::Exception&) {
-      throw ConfigError(name(key) + ": expected true or false, got '" + text(key) + "'");
-    }
-    if (b != *v) note(key, *v ? "true" : "false", b ? "true" : "false");
-    *v = b;
-  }
-  void string(const std::string& key, std::string* v, const std::set<std::string>& allowed = {}) {
-    known_.insert(key);
-    if (!node_ || !node_[key]) return;
-    if (!node_[key].IsScalar()) throw ConfigError(name(key) + ": expected a string");
-    const std::string s = node_[key].as<std::string>();
-    if (!allowed.empty() && !allowed.count(s)) {
-      std::string list;
-      for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
-      throw ConfigError(name(key) + ": '" + s + "' is not one of " + list);
-    }
-    if (s != *v) note(key, "'" + *v + "'", "'" + s + "'");
-    *v = s;
-  }
-  void range(const std::string& key, Range* r, double lo, double hi) {
-    known_.insert(key);
-    if (!node_ || !node_[key]) throw ConfigError(name(key) + ": missing (expected [min, max])");
-    const YAML::Node n = node_[key];
-    if (!n.IsSequence() || n.size() != 2) throw ConfigError(name(key) + ": expected [min, max]");
-    try {
-      r->min = n[0].as<double>();
-      r->max = n[1].as<double>();
-    } catch (const YAML::Exception&) {
-      throw ConfigError(name(key) + ": expected two numbers");
-    }
-    if (!(r->min <= r->max) || r->min < lo || r->max > hi)
-      throw ConfigError(name(key) + ": [" + fmt(r->min) + ", " + fmt(r->max) + "] must satisfy " + fmt(lo) +
-                        " <= min <= max <= " + fmt(hi));
-  }
-  void color(const std::string& key, Eigen::Vector3f* c) {
-    known_.insert(key);
-    if (!node_ || !node_[key]) return;
-    const YAML::Node n = node_[key];
-    if (!n.IsSequence() || n.size() != 3) throw ConfigError(name(key) + ": expected [r, g, b] in [0, 1]");
-    for (int i = 0; i < 3; ++i) {
-      double x;
-      try {
-        x = n[i].as<double>();
-      } catch (const YAML::Exception&) {
-        throw ConfigError(name(key) + ": expected [r, g, b] in [0, 1]");
-      }
-      if (!(x >= 0.0 && x <= 1.0)) throw ConfigError(name(key) + ": expected [r, g, b] in [0, 1]");
-      (*c)[i] = static_cast<float>(x);
-    }
-  }
-  YAML::Node child(const std::string& key) {
-    known_.insert(key);
-    return node_ ? node_[key] : YAML::Node();
-  }
-  /// Rejects keys nobody asked for (a typo in a YAML file would otherwise do nothing).
-  void rejectUnknown() const {
-    if (!node_) return;
-    for (const auto& kv : node_) {
-      const std::string k = kv.first.as<std::string>();
-      if (!known_.count(k)) throw ConfigError(name(k) + ": unknown parameter");
-    }
-  }
-  std::string name(const std::string& key) const { return prefix_.empty() ? key : prefix_ + "/" + key; }
-
- private:
-  void note(const std::string& key, const std::string& from, const std::string& to) {
-    if (overrides_) overrides_->push_back({name(key), from, to});
-  }
-  std::string text(const std::string& key) const {
-    const YAML::Node n = node_[key];
-    return n.IsScalar() ? n.Scalar() : "<" + std::string(n.IsSequence() ? "list" : "map") + ">";
-  }
-  static std::string fmt(double v) {
-    char buf[32];
-    std::snprintf(buf, sizeof(buf), "%g", v);
-    return buf;
-  }
-  YAML::Node node_;
-  std::string prefix_;
-  std::vector<ConfigOverride>* overrides_;
-  std::set<std::string> known_;
-};
+/// An [r, g, b] colour in [0, 1]; an absent key keeps *c.
+void color(YamlReader& r, const std::string& key, Eigen::Vector3f* c) {
+  std::array<double, 3> v{(*c)[0], (*c)[1], (*c)[2]};
+  r.triple(key, &v, 0.0, 1.0, "[r, g, b] in [0, 1]");
+  *c = Eigen::Vector3f(static_cast<float>(v[0]), static_cast<float>(v[1]), static_cast<float>(v[2]));
+}
 
 int patternId(const std::string& s) {
   static const char* names[] = {"asphalt", "grass", "gravel", "sand", "mud", "snow"};
@@ -148,7 +30,7 @@ std::vector<TerrainType> readTerrainTypes(const YAML::Node& list) {
   std::set<std::string> names;
   for (size_t i = 0; i < list.size(); ++i) {
     const std::string prefix = "terrain_types[" + std::to_string(i) + "]";
-    Reader r(list[i], prefix);
+    YamlReader r(list[i], prefix);
     TerrainType t;
     r.string("name", &t.name);
     if (t.name.empty()) throw ConfigError(prefix + "/name: missing");
@@ -157,17 +39,17 @@ std::vector<TerrainType> readTerrainTypes(const YAML::Node& list) {
     r.string("mobility", &mobility, {"low", "medium", "high"});
     if (mobility.empty()) throw ConfigError(prefix + "/mobility: missing (low, medium or high)");
     t.mobility = mobility == "low" ? Mobility::Low : (mobility == "medium" ? Mobility::Medium : Mobility::High);
-    r.range("friction", &t.friction, 0.01, 2.0);
-    r.range("roughness_granularity", &t.roughness_granularity, 1e-4, 2.0);
-    r.range("roughness_amplitude", &t.roughness_amplitude, 0.0, 0.5);
-    r.range("sinkage", &t.sinkage, 0.0, 0.3);
-    r.range("rolling_resistance", &t.rolling_resistance, 0.0, 1.0);
-    Reader look(r.child("look"), prefix + "/look");
+    r.range("friction", &t.friction.min, &t.friction.max, 0.01, 2.0);
+    r.range("roughness_granularity", &t.roughness_granularity.min, &t.roughness_granularity.max, 1e-4, 2.0);
+    r.range("roughness_amplitude", &t.roughness_amplitude.min, &t.roughness_amplitude.max, 0.0, 0.5);
+    r.range("sinkage", &t.sinkage.min, &t.sinkage.max, 0.0, 0.3);
+    r.range("rolling_resistance", &t.rolling_resistance.min, &t.rolling_resistance.max, 0.0, 1.0);
+    YamlReader look = r.sub("look");
     std::string pattern = "asphalt";
     look.string("pattern", &pattern, {"asphalt", "grass", "gravel", "sand", "mud", "snow"});
     t.look.pattern = patternId(pattern);
-    look.color("base_color", &t.look.base_color);
-    look.color("secondary_color", &t.look.secondary_color);
+    color(look, "base_color", &t.look.base_color);
+    color(look, "secondary_color", &t.look.secondary_color);
     look.positive("pattern_scale", &t.look.pattern_scale, 100.0);
     look.rejectUnknown();
     r.rejectUnknown();
@@ -180,7 +62,7 @@ std::vector<TerrainType> readTerrainTypes(const YAML::Node& list) {
 
 SimulatorConfig loadSimulatorConfig(const YAML::Node& root, std::vector<ConfigOverride>* overrides) {
   SimulatorConfig c;
-  Reader top(root, "", overrides);
+  YamlReader top(root, "", overrides);
   SimConfig& s = c.sim;
   top.positive("physics_rate", &s.physics_rate, 5000.0);
   top.positive("clock_rate", &s.clock_rate, 5000.0);
@@ -192,7 +74,7 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root, std::vector<ConfigOv
   top.positive("lockstep_start_timeout", &s.lockstep_start_timeout, 600.0);
   top.string("spawn", &s.spawn, {"origin", "random"});
 
-  Reader w(top.child("world"), "world", overrides);
+  YamlReader w(top.child("world"), "world", overrides);
   WorldConfig& wc = c.world;
   w.seed("seed", &wc.seed);
   w.positive("size_x", &wc.size_x, 2000.0);
@@ -215,7 +97,7 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root, std::vector<ConfigOv
 
   c.terrain_types = readTerrainTypes(top.child("terrain_types"));
 
-  Reader v(top.child("vehicle"), "vehicle", overrides);
+  YamlReader v(top.child("vehicle"), "vehicle", overrides);
   VehicleConfig& vc = c.vehicle;
   v.positive("length", &vc.length, 10.0);
   v.positive("width", &vc.width, 10.0);
@@ -257,11 +139,11 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root, std::vector<ConfigOv
   if (vc.mass * 9.81 / (4 * vc.suspension_stiffness) > 0.9 * vc.suspension_travel)
     throw ConfigError("vehicle/suspension_stiffness: too soft, the vehicle would rest on its bump stops");
 
-  Reader sen(top.child("sensors"), "sensors", overrides);
+  YamlReader sen(top.child("sensors"), "sensors", overrides);
   SensorConfig& sc = c.sensors;
   sen.positive("state_rate", &sc.state_rate, 5000.0);
   sen.positive("odom_rate", &sc.odom_rate, 5000.0);
-  Reader imu(sen.child("imu"), "sensors/imu", overrides);
+  YamlReader imu(sen.child("imu"), "sensors/imu", overrides);
   imu.positive("rate", &sc.imu.rate, 5000.0);
   imu.number("accel_noise", &sc.imu.accel_noise, 0.0, 100.0);
   imu.number("gyro_noise", &sc.imu.gyro_noise, 0.0, 100.0);
@@ -273,14 +155,14 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root, std::vector<ConfigOv
   imu.number("mount_y", &sc.imu.mount_y, -5.0, 5.0);
   imu.number("mount_z", &sc.imu.mount_z, -5.0, 5.0);
   imu.rejectUnknown();
-  Reader gps(sen.child("gps"), "sensors/gps", overrides);
+  YamlReader gps(sen.child("gps"), "sensors/gps", overrides);
   gps.positive("rate", &sc.gps.rate, 1000.0);
   gps.number("noise", &sc.gps.noise, 0.0, 1000.0);
   gps.number("latitude", &sc.gps.latitude, -89.0, 89.0);
   gps.number("longitude", &sc.gps.longitude, -180.0, 180.0);
   gps.number("altitude", &sc.gps.altitude, -1000.0, 10000.0);
   gps.rejectUnknown();
-  Reader cam(sen.child("camera"), "sensors/camera", overrides);
+  YamlReader cam(sen.child("camera"), "sensors/camera", overrides);
   CameraConfig& cc = sc.camera;
   cam.boolean("enabled", &cc.enabled);
   cam.integer("width", &cc.width, 16, 4096);

@@ -29,7 +29,8 @@ struct OccupancyConfig {
 
 /// How class evidence is accumulated (see MobilityMap for the rules).
 struct FusionConfig {
-  std::array<double, 3> class_prior{{1.0 / 3, 1.0 / 3, 1.0 / 3}};  //!< P(low, medium, high) before evidence
+  /// P(low, medium, high) before evidence (as config/map.yaml writes it, to 7 digits)
+  std::array<double, 3> class_prior{{0.3333333, 0.3333334, 0.3333333}};
   /// Probabilities are floored here before the logarithm, so one overconfident estimate
   /// cannot veto a class for good.
   double prob_floor = 0.02;
@@ -56,11 +57,12 @@ struct FootprintConfig {
 
 /// The 2D products (class grid, costmap).
 struct GridConfig {
-  double resolution = 0.1;  //!< m; >= the tree resolution (coarser cells average their columns)
-  /// m, a cell centre of the lattice. The default is a tree column centre at 0.1 m; to compare
-  /// with the simulator's ground truth use its resolution and origin_x, origin_y.
-  double anchor_x = 0.05;
-  double anchor_y = 0.05;                //!< m
+  double resolution = 0.25;  //!< m; >= the tree resolution (coarser cells average their columns)
+  /// m, a cell centre of the lattice. The default is the simulator's ground-truth lattice
+  /// (config/world.yaml: 0.25 m, a cell centred on the world origin), so that the grid
+  /// compares cell by cell with terrain_class.png.
+  double anchor_x = 0.0;
+  double anchor_y = 0.0;                 //!< m
   std::array<int, 3> cost{{90, 40, 5}};  //!< cost of low, medium, high mobility (0-100)
   /// true: a cell costs the probability-weighted mean of the class costs; false: the cost of
   /// its most likely class.

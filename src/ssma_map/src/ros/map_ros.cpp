@@ -14,7 +14,7 @@
 #include <sstream>
 
 #include "ssma_map/config_loader.h"
-#include "xmlrpc_yaml.h"
+#include "ssma_config/xmlrpc_yaml.h"
 
 namespace ssma_map {
 
@@ -50,7 +50,7 @@ bool finite(const geometry_msgs::Pose& p) {
 MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_buffer_) {
   XmlRpc::XmlRpcValue params;
   YAML::Node root(YAML::NodeType::Map);
-  if (pnh.getParam("", params)) root = xmlRpcToYaml(params);
+  if (pnh.getParam("", params)) root = ssma_config::xmlRpcToYaml(params);
   const MapConfig config = loadMapConfig(root, nodeConfigKeys());
   cfg_ = loadNodeConfig(root);
   map_ = MobilityMap(config);

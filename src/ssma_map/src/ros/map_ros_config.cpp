@@ -11,10 +11,10 @@ const std::set<std::string>& nodeConfigKeys() {
   return keys;
 }
 
-NodeConfig loadNodeConfig(const YAML::Node& root) {
+NodeConfig loadNodeConfig(const YAML::Node& root, std::vector<ConfigOverride>* overrides) {
   NodeConfig c;
-  YamlReader top(root, "");
-  top.string("map_frame", &c.map_frame, true);
+  YamlReader top(root, "", overrides);
+  top.nonEmptyString("map_frame", &c.map_frame);
   top.number("publish_rate", &c.publish_rate, 0.01, 100.0);
   top.number("tf_timeout", &c.tf_timeout, 0.0, 10.0);
   top.string("sensor_frame", &c.sensor_frame);
@@ -25,13 +25,13 @@ NodeConfig loadNodeConfig(const YAML::Node& root) {
   top.number("max_stamp_age", &c.max_stamp_age, 1e-3, 1e6);
   top.number("max_stamp_lead", &c.max_stamp_lead, 1e-3, 1e6);
   top.boolean("acknowledge", &c.acknowledge);
-  YamlReader v(top.child("visual"), "visual");
+  YamlReader v = top.sub("visual");
   v.number("resolution", &c.visual_resolution, 1e-3, 10.0);
   v.number("x_min", &c.visual_x_min, -1000.0, 1000.0);
   v.number("y_min", &c.visual_y_min, -1000.0, 1000.0);
   v.number("ground_z", &c.visual_ground_z, -100.0, 100.0);
   v.rejectUnknown();
-  YamlReader m(top.child("markers"), "markers");
+  YamlReader m = top.sub("markers");
   m.boolean("enabled", &c.markers);
   m.integer("max_voxels", &c.max_marker_voxels, 0, 10000000);
   m.rejectUnknown();

@@ -5,6 +5,9 @@
 
 #include <set>
 #include <string>
+#include <vector>
+
+#include "ssma_config/yaml_reader.h"
 
 namespace ssma_map {
 
@@ -47,6 +50,6 @@ struct NodeConfig {
 const std::set<std::string>& nodeConfigKeys();
 
 /// Reads NodeConfig from the node's private parameters; throws ConfigError naming a bad key.
-NodeConfig loadNodeConfig(const YAML::Node& root);
+NodeConfig loadNodeConfig(const YAML::Node& root, std::vector<ssma_config::ConfigOverride>* overrides = nullptr);
 
 }  // namespace ssma_map

@@ -1,5 +1,6 @@
 // Reads the simulator's configuration from YAML (the files in config/, or the node's
-// parameters converted to YAML) into the core Config structs, validating each key.
+// parameters converted to YAML) into the core Config structs, validating each key with
+// the workspace's one reader (ssma_config::YamlReader).
 #pragma once
 
 #include <yaml-cpp/yaml.h>
@@ -8,22 +9,15 @@
 #include <string>
 #include <vector>
 
+#include "ssma_config/yaml_reader.h"
 #include "ssma_sim/simulator.h"
 
 namespace ssma_sim {
 
 /// A malformed or out-of-range parameter; what() starts with the key's full name.
-class ConfigError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-/// A key whose YAML value replaced a different default (values as text).
-struct ConfigOverride {
-  std::string key;  //!< full name, e.g. "world/hill_amplitude"
-  std::string default_value;
-  std::string value;
-};
+using ConfigError = ssma_config::ConfigError;
+/// A key whose YAML value replaced a different default.
+using ConfigOverride = ssma_config::ConfigOverride;
 
 /// Overrides the defaults of SimulatorConfig with `root`, laid out as the sim node's
 /// private namespace: sim keys at the top, `world/`, `vehicle/`, `sensors/` and the

@@ -21,7 +21,7 @@
 #include "ssma_msgs/VehicleState.h"
 #include "ssma_sim/config_loader.h"
 #include "ssma_sim/ground_truth_io.h"
-#include "xmlrpc_yaml.h"
+#include "ssma_config/xmlrpc_yaml.h"
 
 namespace ssma_sim {
 
@@ -57,7 +57,7 @@ const char* kWheelFrames[4] = {"wheel_front_left", "wheel_front_right", "wheel_r
 SimNode::SimNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
   XmlRpc::XmlRpcValue params;
   YAML::Node root(YAML::NodeType::Map);
-  if (pnh.getParam("", params)) root = xmlRpcToYaml(params);
+  if (pnh.getParam("", params)) root = ssma_config::xmlRpcToYaml(params);
   const SimulatorConfig config = loadSimulatorConfig(root);
   pnh.param<std::string>("ground_truth_dir", ground_truth_dir_, "");
   pnh.param<std::string>("stats_file", stats_file_, "");
