@@ -5,6 +5,9 @@
 #include <nav_msgs/Odometry.h>
 #include <rosgraph_msgs/Clock.h>
 #include <ros/callback_queue.h>
+#include <ros/master.h>
+#include <ros/network.h>
+#include <xmlrpcpp/XmlRpcClient.h>
 #include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/Image.h>
 #include <sensor_msgs/Imu.h>
@@ -224,20 +227,29 @@ void SimNode::waitForDriver() {
   // that acts now, the one stamped a period ago, however long the driver takes, so that a
   // loaded machine changes how long a run takes but not what happens in it (the period of
   // actuation delay lets the driver compute while the sim simulates). It stops waiting
-  // only when the driver is gone (its publisher disconnected: the watchdog then brakes the
-  // vehicle) or silent for lockstep_timeout s of wall time; both are counted, and such a
-  // run does not repeat exactly.
+  // only when the driver is gone (its publisher disconnected, or, every second of waiting,
+  // its node no longer answers on its XML-RPC port: a process killed with SIGKILL stays
+  // registered and roscpp keeps its link, retrying; the watchdog then brakes the vehicle) or
+  // silent for lockstep_timeout s of wall time; both are counted, and such a run does not
+  // repeat exactly.
   if (!driver_engaged_) return;
   const double tick = sim_->time() - sim_->config().sim.lockstep - 1e-9;
   if (last_command_stamp_ >= tick) return;
   ++lockstep_waits_;
   const auto give_up = std::chrono::steady_clock::now() +
                        std::chrono::duration<double>(sim_->config().sim.lockstep_timeout);
+  auto next_probe = std::chrono::steady_clock::now() + std::chrono::seconds(1);
   while (ros::ok() && last_command_stamp_ < tick) {
-    if (drive_sub_.getNumPublishers() == 0) {
+    bool gone = drive_sub_.getNumPublishers() == 0;
+    if (!gone && std::chrono::steady_clock::now() > next_probe) {
+      gone = !driverAnswers();
+      next_probe = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+    }
+    if (gone) {
       ++driver_losses_;
       driver_engaged_ = false;
-      ROS_WARN("sim: lockstep: the driver's cmd_drive publisher is gone at %.2f s: running on without it",
+      ROS_WARN("sim: lockstep: the driver is gone at %.2f s (its cmd_drive publisher disconnected, or its node "
+               "no longer answers): running on without it",
                sim_->time());
       return;
     }
@@ -251,6 +263,23 @@ void SimNode::waitForDriver() {
     ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.01));
     applyDueCommands();
   }
+}
+
+bool SimNode::driverAnswers() const {
+  if (driver_name_.empty()) return true;  // not known yet: no reason to think it is gone
+  XmlRpc::XmlRpcValue args, result, payload;
+  args[0] = ros::this_node::getName();
+  args[1] = driver_name_;
+  if (!ros::master::execute("lookupNode", args, result, payload, false)) return false;  // unregistered
+  std::string host;
+  uint32_t port = 0;
+  if (!ros::network::splitURI(static_cast<std::string>(payload), host, port)) return true;
+  XmlRpc::XmlRpcClient client(host.c_str(), static_cast<int>(port), "/");
+  XmlRpc::XmlRpcValue ping, pid;
+  ping[0] = ros::this_node::getName();
+  const bool answered = client.execute("getPid", ping, pid);
+  client.close();
+  return answered;
 }
 
 void SimNode::publishClock() {
@@ -533,7 +562,8 @@ void SimNode::writeStats() const {
   std::filesystem::rename(tmp, stats_file_);
 }
 
-void SimNode::onDriveCommand(const ssma_msgs::DriveCommand::ConstPtr& msg) {
+void SimNode::onDriveCommand(const ros::MessageEvent<const ssma_msgs::DriveCommand>& event) {
+  const ssma_msgs::DriveCommand::ConstPtr msg = event.getMessage();
   DriveCommand c;
   c.mode = msg->mode == ssma_msgs::DriveCommand::RAW ? DriveCommand::Raw : DriveCommand::Speed;
   if (msg->mode > ssma_msgs::DriveCommand::RAW) c.mode = static_cast<DriveCommand::Mode>(msg->mode);
@@ -549,6 +579,7 @@ void SimNode::onDriveCommand(const ssma_msgs::DriveCommand::ConstPtr& msg) {
                       static_cast<unsigned long>(rejected_commands_));
     return;
   }
+  driver_name_ = event.getPublisherName();
   // A driver engages lockstep with its first command: the ready message (stamped 0) or,
   // after a restart, whatever it sends first.
   const double stamp = msg->header.stamp.toSec();

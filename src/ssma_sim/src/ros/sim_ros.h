@@ -59,8 +59,10 @@ class SimNode {
   void waitForDriverReady();
   void applyDueCommands();
   void waitForDriver();
+  /// Whether the driver node (driver_name_) is registered and answers on its XML-RPC port.
+  bool driverAnswers() const;
   bool lockstepTick() const { return lockstep_steps_ > 0 && sim_->steps() % lockstep_steps_ == 0; }
-  void onDriveCommand(const ssma_msgs::DriveCommand::ConstPtr& msg);
+  void onDriveCommand(const ros::MessageEvent<const ssma_msgs::DriveCommand>& event);
   void onTwist(const geometry_msgs::Twist::ConstPtr& msg);
   /// Service thread: hands the request to the sim's thread and waits for it to be done.
   bool onReset(ssma_msgs::ResetVehicle::Request& req, ssma_msgs::ResetVehicle::Response& res);
@@ -103,6 +105,7 @@ class SimNode {
   // stamped later than the sim's time, applied when it gets there.
   uint64_t lockstep_steps_ = 0;
   bool driver_engaged_ = false;
+  std::string driver_name_;  //!< the node of the newest /cmd_drive message (its callerid)
   bool started_with_driver_ = false;
   double last_command_stamp_ = -1.0;
   struct PendingCommand {
