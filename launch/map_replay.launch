@@ -11,7 +11,11 @@
      player:=lockstep starts no player: `ssma map-eval` plays the bag itself, each input once
      the map_nodes fed by it have acknowledged the one before (~acknowledge), so that the
      maps are the same on every run (class evidence saturates: the order of the inputs
-     matters); it calls each ~save_map when the bag has ended. -->
+     matters); it calls each ~save_map when the bag has ended.
+     snapshots:=true (the snapshots option of `ssma map-eval`): the combined map_node also publishes its
+     markers (combined/mobility/markers), and map_snapshot_node.py waits for ~take to show
+     them in rviz beside the ground truth (ground_truth: a terrain.yaml) and save the PNG in
+     snapshot_dir (nodes/map_snapshot_node.py). -->
 <launch>
   <arg name="bag"/>
   <arg name="out_dir" default="/tmp/ssma_map_replay"/>
@@ -30,6 +34,11 @@
   <arg name="combined_visual_ground_z" default="$(arg visual_ground_z)"/>
   <!-- the products are not needed here (~save_map builds the class grid itself) -->
   <arg name="publish_rate" default="0.2"/>
+  <!-- the combined map's markers, for the snapshots: ssma map-eval has them published rarely, and at the end -->
+  <arg name="combined_publish_rate" default="$(arg publish_rate)"/>
+  <arg name="snapshots" default="false"/>
+  <arg name="ground_truth" default=""/>
+  <arg name="snapshot_dir" default="$(arg out_dir)/snapshots"/>
 
   <param name="use_sim_time" value="true"/>
 
@@ -70,8 +79,10 @@
     <node pkg="ssma_map" type="map_node" name="map">
       <rosparam command="load" file="$(dirname)/../config/map.yaml"/>
       <param name="map_path" value="$(arg out_dir)/combined"/>
-      <param name="publish_rate" type="double" value="$(arg publish_rate)"/>
-      <param name="markers/enabled" value="false"/>
+      <param name="publish_rate" type="double" value="$(arg combined_publish_rate)"/>
+      <param name="markers/enabled" value="$(arg snapshots)"/>
+      <!-- every explored leaf of a 300 s drive (~180 000), with room to spare -->
+      <param name="markers/max_voxels" type="int" value="2000000"/>
       <param name="acknowledge" value="$(arg lockstep)"/>
       <param if="$(arg lockstep)" name="tf_timeout" type="double" value="2.0"/>
       <param name="visual/resolution" type="double" value="$(arg combined_visual_resolution)"/>
@@ -82,4 +93,11 @@
       <remap from="mobility/visual_probs" to="/combined/visual_probs"/>
     </node>
   </group>
+
+  <node if="$(arg snapshots)" pkg="ssma_eval" type="map_snapshot_node.py" name="map_snapshot" output="screen">
+    <param name="out_dir" value="$(arg snapshot_dir)"/>
+    <param name="ground_truth" value="$(arg ground_truth)"/>
+    <param name="map_markers" value="/combined/mobility/markers"/>
+    <param name="rviz_template" value="$(dirname)/../config/rviz/map_snapshot.rviz"/>
+  </node>
 </launch>

@@ -5,7 +5,7 @@ find_package(catkin REQUIRED)
 catkin_python_setup()
 catkin_package()
 
-catkin_install_python(PROGRAMS nodes/snapshot_node.py
+catkin_install_python(PROGRAMS nodes/snapshot_node.py nodes/map_snapshot_node.py
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
 # The tests in test/ are pytest suites (ROS-free apart from the rosbag API), run by

@@ -12,6 +12,11 @@ against its ground truth.
 3. ``DIR/table3.json``, ``DIR/table3.md`` and ``DIR/map_vs_gt.png`` from the saved class
    grids against RUN/ground_truth (formula: ssma_eval.table3).
 
+With ``--snapshots``, once the maps are saved, ``DIR/snapshots/map_snapshot.png``: rviz
+showing the combined map_node's markers beside RUN's ground truth, both in the report's
+palette, with titles and a legend (ssma_eval.map_snapshot; ``snapshots.json`` says how it
+went). A failed snapshot is a warning: the table does not depend on it.
+
 Progress goes to stderr; the table to stdout.
 """
 
@@ -101,6 +106,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="replay an existing DIR/estimates.bag (same checkpoints) instead of writing it again",
     )
     parser.add_argument("--delete-bag", action="store_true", help="remove DIR/estimates.bag when done")
+    parser.add_argument(
+        "--snapshots",
+        action="store_true",
+        help="rviz snapshot of the combined map beside the ground truth, DIR/snapshots/map_snapshot.png "
+        "(Xvfb, rviz and ImageMagick's import; ~10-60 s)",
+    )
 
 
 def _check_inputs(args: argparse.Namespace) -> None:
@@ -134,10 +145,13 @@ def run(args: argparse.Namespace) -> int:
             info = _write_estimates(args, bag, EstimatesConfig(visual_rate=args.visual_rate))
             info_path.write_text(json.dumps(info) + "\n")
         t1 = time.monotonic()
+        snapshots = getattr(args, "snapshots", False)
+        snapshot_gt = (args.run_dir / "ground_truth" / "terrain.yaml").resolve() if snapshots else None
         saved, diagnostics = replay_maps(
-            bag, out, info["start"], info["end"], info["geometry"], ReplayConfig()
+            bag, out, info["start"], info["end"], info["geometry"], ReplayConfig(), snapshot_gt
         )
         t2 = time.monotonic()
+        snapshot = _snapshot_result(out) if snapshots else None
         accounting = input_accounting(diagnostics, info["counts"])
         for name, inputs in accounting.items():
             for kind, c in inputs.items():
@@ -153,13 +167,17 @@ def run(args: argparse.Namespace) -> int:
             "trees": tree_stats(diagnostics),
             "saved": saved,
         }
+        if snapshot is not None:
+            extra["snapshot"] = snapshot
         import numpy as np
 
         table = write_table3(args.run_dir, out, extra, np.asarray(info["path_xy"], float).reshape(-1, 2))
         t3 = time.monotonic()
+        snapshot_s = (snapshot or {}).get("settle_s", 0.0) + (snapshot or {}).get("take_s", 0.0)
         table["wall_s"] = {
             "estimates": round(t1 - t0, 1),
-            "replay": round(t2 - t1, 1),
+            "replay": round(t2 - t1 - snapshot_s, 1),
+            **({"snapshots": round(snapshot_s, 1)} if snapshot is not None else {}),
             "table3": round(t3 - t2, 1),
             "total": round(t3 - t0, 1),
         }
@@ -172,6 +190,14 @@ def run(args: argparse.Namespace) -> int:
     print((out / "table3.md").read_text())
     log(f"done in {t3 - t0:.0f} s (estimates {t1 - t0:.0f} s, replay {t2 - t1:.0f} s); results in {out}")
     return 0
+
+
+def _snapshot_result(out: pathlib.Path) -> dict:
+    """out/snapshots/snapshots.json (written by the replay), or why there is none."""
+    try:
+        return json.loads((out / "snapshots" / "snapshots.json").read_text())
+    except (OSError, ValueError) as err:
+        return {"error": f"no snapshot result: {err}"}
 
 
 def _inputs(args: argparse.Namespace) -> dict:

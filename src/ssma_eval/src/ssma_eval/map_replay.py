@@ -6,12 +6,16 @@ stamp are out, and the next only when every map_node fed by it has acknowledged 
 takes its inputs changes the map; played in lockstep, the order is the bag's on any load, and
 Table 3 is the same on every run. (``player:=rosbag`` in the launch file is ``rosbag play``,
 for a user watching the maps grow.) The maps are saved when the bag has ended, and their
-input counts and tree sizes are read from /diagnostics.
+input counts and tree sizes are read from /diagnostics. With a ground truth to show
+(``snapshot_gt``), the combined map_node also publishes its markers, and once the maps are
+saved nodes/map_snapshot_node.py takes the rviz snapshot of the combined map beside the
+ground truth (ssma_eval.map_snapshot) into out/snapshots/.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import pathlib
 import shutil
@@ -32,6 +36,12 @@ def log(msg: str) -> None:
     print(f"ssma map-eval: {msg}", file=sys.stderr, flush=True)
 
 
+#: s of sim time between two publications of the combined map's products (its markers) when
+#: a snapshot is to be taken, the longest map_node allows (publish_rate >= 0.01 Hz): 3 in a
+#: 300 s drive (at the launch file's 0.2 Hz, 60 of up to 5 MB cost the replay ~12 % more wall
+#: time), and one when the clock runs on past the bag (_Replay.settle)
+SNAPSHOT_PUBLISH_PERIOD = 100.0
+
 #: What each map is fed (the launch file's wiring), for the input accounting.
 MAP_INPUTS = {
     "cnn": {"visual": "/cnn/visual_probs"},
@@ -49,6 +59,7 @@ class ReplayConfig:
     ack_timeout: float = 60.0
     startup_timeout: float = 60.0  #: s for roslaunch and the map_nodes to come up
     flush_timeout: float = 30.0  #: s for the map_nodes to work off their queues after the bag
+    snapshot_timeout: float = 240.0  #: s (wall) for the snapshot node to take its snapshot
     shutdown_grace: float = 10.0  #: s between SIGINT and SIGKILL of roslaunch
 
 
@@ -267,6 +278,55 @@ class _Replay:
             messages[name] = res.message
         return messages
 
+    def settle(self, period: float, timeout: float) -> None:
+        """Runs the clock on by ``period`` + 2 s (the combined map_node's products are due in
+        that time) and waits for a diagnostics of that map_node from the last second of it:
+        its timers run in order on one queue, so its markers are then those of the final map."""
+        import rospy
+        from rosgraph_msgs.msg import Clock
+
+        t = self.sim_time
+        target = t + period + 2.0
+        deadline = time.monotonic() + timeout
+        while self.diagnostics.get("/combined/map", {}).get("stamp", 0.0) < target - 1.0:
+            if time.monotonic() > deadline:
+                log("warning: the combined map_node published no diagnostics after its last products")
+                return
+            # coarse steps, then fine ones for the last 3 s (a timer fires once a step)
+            if t < target - 3.0:
+                t = min(t + 10.0, target - 3.0)
+            else:
+                t = min(t + 0.25, target) if t < target else t + 0.1
+            self.clock_pub.publish(Clock(clock=rospy.Time.from_sec(t)))
+            time.sleep(0.02)
+
+    def snapshot(self, timeout: float) -> dict:
+        """Calls /map_snapshot/take; what the node answered (its snapshots.json), or the error."""
+        import threading
+
+        import rospy
+        from std_srvs.srv import Trigger
+
+        try:
+            rospy.wait_for_service("/map_snapshot/take", timeout=30.0)
+        except rospy.ROSException:
+            return {"error": "the snapshot node is not up (see map_replay.log)"}
+        answer: dict = {}
+
+        def call() -> None:
+            try:
+                res = rospy.ServiceProxy("/map_snapshot/take", Trigger)()
+                answer.update(json.loads(res.message) if res.message.startswith("{") else {"error": res.message})
+            except (rospy.ServiceException, ValueError) as err:
+                answer["error"] = f"take failed: {err}"
+
+        caller = threading.Thread(target=call, daemon=True)
+        caller.start()
+        caller.join(timeout)
+        if caller.is_alive():
+            return {"error": f"no snapshot after {timeout:.0f} s"}
+        return answer
+
     def stop(self) -> None:
         """Shuts the node down (rospy allows one node per process: one replay per process)."""
         import rospy
@@ -321,7 +381,13 @@ def tree_stats(diagnostics: dict[str, dict]) -> dict:
 
 
 def launch_command(
-    launch: pathlib.Path, port: int, bag: pathlib.Path, maps_dir: pathlib.Path, geometry: dict[str, dict]
+    launch: pathlib.Path,
+    port: int,
+    bag: pathlib.Path,
+    maps_dir: pathlib.Path,
+    geometry: dict[str, dict],
+    snapshot_gt: pathlib.Path | None = None,
+    snapshot_dir: pathlib.Path | None = None,
 ) -> list[str]:
     cmd = [
         "roslaunch",
@@ -335,25 +401,41 @@ def launch_command(
     for name, prefix in (("cnn", ""), ("combined", "combined_")):
         for key, value in geometry[name].items():
             cmd.append(f"{prefix}visual_{key}:={float(value)!r}")
+    if snapshot_gt is not None:
+        cmd += ["snapshots:=true", f"ground_truth:={snapshot_gt}", f"snapshot_dir:={snapshot_dir}"]
+        cmd.append(f"combined_publish_rate:={1.0 / SNAPSHOT_PUBLISH_PERIOD!r}")
     return cmd
 
 
 def replay_maps(
-    bag: pathlib.Path, out: pathlib.Path, start: float, end: float, geometry: dict, config: ReplayConfig
+    bag: pathlib.Path,
+    out: pathlib.Path,
+    start: float,
+    end: float,
+    geometry: dict,
+    config: ReplayConfig,
+    snapshot_gt: pathlib.Path | None = None,
 ) -> tuple[dict, dict]:
     """Runs map_replay.launch over ``bag``; the maps land in out/maps. Returns the save
-    messages and the map_nodes' final diagnostics."""
+    messages and the map_nodes' final diagnostics. With ``snapshot_gt`` (a ground truth's
+    terrain.yaml), out/snapshots/map_snapshot.png shows the combined map beside it and
+    out/snapshots/snapshots.json says how it went (with ``settle_s`` and ``take_s``, the wall
+    time it added); a failed snapshot is a warning, not an error."""
     maps_dir = out / "maps"
-    if maps_dir.exists():
-        shutil.rmtree(maps_dir)  # a map that is not saved this time must not be read from before
+    snapshot_dir = out / "snapshots"
+    for old in (maps_dir, snapshot_dir):
+        if old.exists():
+            shutil.rmtree(old)  # a map that is not saved this time must not be read from before
     maps_dir.mkdir(parents=True)
     port = free_port()
     env = ros_environment(port, out)
     launch = repo_root() / "launch" / "map_replay.launch"
     # ~2 ms a message in lockstep; the limit is for a replay that stalls on a slow machine
     play_timeout = (end - start) * 2.0 + 300.0
+    if snapshot_gt is not None:
+        play_timeout += config.snapshot_timeout + 60.0
     runner = LaunchRunner(
-        launch_command(launch, port, bag, maps_dir, geometry),
+        launch_command(launch, port, bag, maps_dir, geometry, snapshot_gt, snapshot_dir),
         env,
         out / "map_replay.log",
         config.startup_timeout + play_timeout + config.flush_timeout + 120.0,
@@ -366,7 +448,22 @@ def replay_maps(
         replay.start(runner, config.startup_timeout, start)
         replay.play(bag, start, end, runner, config)
         replay.finish(end, config.flush_timeout)
+        if snapshot_gt is not None:
+            t0 = time.monotonic()
+            replay.settle(SNAPSHOT_PUBLISH_PERIOD, config.flush_timeout)
+            t1 = time.monotonic()
         saved = replay.save()
+        if snapshot_gt is not None:
+            t2 = time.monotonic()
+            log(f"snapshot: rviz, the combined map beside {snapshot_gt}")
+            result = replay.snapshot(config.snapshot_timeout)
+            result.update(settle_s=round(t1 - t0, 1), take_s=round(time.monotonic() - t2, 1))
+            snapshot_dir.mkdir(parents=True, exist_ok=True)
+            (snapshot_dir / "snapshots.json").write_text(json.dumps(result, indent=2) + "\n")
+            if result.get("error") or not result.get("complete") or result.get("blank"):
+                log(f"warning: snapshot: {result.get('error') or 'incomplete or blank'} (see {snapshot_dir})")
+            else:
+                log(f"snapshot: {snapshot_dir / result['file']} in {result['take_s']:.0f} s")
     finally:
         replay.stop()  # before the master goes, so that the node unregisters
         runner.stop()

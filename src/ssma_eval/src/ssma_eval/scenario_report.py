@@ -92,6 +92,37 @@ def relpath(run_dir: pathlib.Path, path: pathlib.Path) -> str:
     return os.path.relpath(path, run_dir)
 
 
+#: how config/rviz/scenario.rviz colours the ground truth during the drives
+COLLECTION_PALETTE = "rviz's costmap palette (low red, medium purple, high blue, obstacles magenta)"
+
+
+def map_snapshot_section(run_dir: pathlib.Path) -> list[str]:
+    """The rviz snapshot of the map stage (``ssma map-eval --snapshots``), with its caption."""
+    shot = run_dir / "map" / "snapshots" / "map_snapshot.png"
+    if not shot.is_file():
+        return []
+    info = read_json(shot.parent / "snapshots.json") or {}
+    table3 = read_json(run_dir / "map" / "table3.json") or {}
+    world = pathlib.Path(table3.get("run") or "").name
+    area = info.get("area_m")
+    caption = (
+        f"rviz at the end of the map stage's replay of `{world or 'the evaluation world'}`: left, the "
+        "combined map (proprioception + the self-supervised CNN) as its map_node draws it "
+        "(`mobility/markers`, 0.1 m cubes, whose edges rviz shades: at this zoom they look darker "
+        "than the flat ground truth); right, the ground truth of the same area; red low, "
+        "yellow medium, green high mobility, dark grey the ground truth's obstacles, grey unexplored"
+        + (f"; area x {area[0]:g} to {area[2]:g} m, y {area[1]:g} to {area[3]:g} m" if area else "")
+        + "."
+    )
+    if info.get("error") or not info.get("complete", True) or info.get("blank"):
+        caption += f" **The snapshot may be incomplete: {info.get('error') or 'rviz had not settled'}.**"
+    return [
+        "## rviz: the learned map beside the ground truth\n",
+        f"![rviz: learned map (combined) beside the ground truth]({relpath(run_dir, shot)})\n",
+        f"*{caption}*\n",
+    ]
+
+
 def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
     """report.md: the paper's tables and figures regenerated from this run's files."""
     r = []
@@ -206,9 +237,15 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
             r.append(f"![maps against the ground truth]({relpath(run_dir, image)})\n")
     else:
         r.append("Not produced (see the map stage).\n")
+    r.extend(map_snapshot_section(run_dir))
     snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"), key=snapshot_order)
     if snaps:
         r.append("## rviz snapshots of the self-supervised drive\n")
+        r.append(
+            "rviz during the drive (the camera, the vehicle, its trail and goal): the map is not "
+            "learned yet then (the map stage builds it), so these show the ground truth only, in "
+            f"{COLLECTION_PALETTE}.\n"
+        )
         r.append(" ".join(f"![rviz]({relpath(run_dir, p)})" for p in snaps) + "\n")
     path = run_dir / "report.md"
     tmp = path.with_name(".report.md.tmp")

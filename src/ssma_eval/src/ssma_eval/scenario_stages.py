@@ -31,7 +31,8 @@ class PipelineConfig:
     #: its driver and writes its own bag, so nothing is lost or driven differently)
     proprio_real_time_factor: float = 0.0
     jobs: int = 2  #: collection runs at a time
-    snapshots: bool = True  #: rviz snapshots of the ssl world's drive
+    #: rviz snapshots of the ssl world's drive and of the combined map beside the ground truth (map)
+    snapshots: bool = True
     threads: int = 2  #: torch threads of the training stages
     lstm_epochs: int = 15  #: the held-out loss stops falling after ~5 epochs (30 measured)
     cnn_epochs: int = 8
@@ -298,4 +299,6 @@ class Stages:
         for flag, path in ckpts.items():
             argv += [f"--{flag}", str(path)]
         argv += ["--threads", str(self.config.threads), "--delete-bag", "--out", str(self.run_dir / "map")]
+        if self.config.snapshots:
+            argv.append("--snapshots")  # rviz: the combined map beside the ground truth
         return self.command("map", argv)
