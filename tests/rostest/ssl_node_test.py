@@ -53,8 +53,8 @@ from std_srvs.srv import Trigger
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE, GroundTruthMap, full_mask
 from ssma_learning.label_projection import PoseHistory
-from ssma_learning.ros.lstm_score_command import footprint_class
-from ssma_learning.ros.ssl_command import yaw_of
+from ssma_learning.ros.footprint import footprint_class
+from ssma_learning.ros.poses import yaw_of
 from ssma_learning.seg_train import confusion, load_segmenter, metrics_of, save_segmenter
 from ssma_learning.segmentation import MobileNetSegmenter, SegmentationConfig
 from ssma_msgs.msg import MobilityEstimate

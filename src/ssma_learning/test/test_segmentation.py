@@ -236,7 +236,7 @@ def test_train_cnn_command_writes_every_output(tmp_path):
     import json
 
     from ssma_learning.bev_dataset import BevSamples, save_bev_samples
-    from ssma_learning.ros import cnn_command
+    from ssma_learning.offline import cnn_command
 
     for name, seed in (("train", 0), ("val", 1)):
         images, masks = two_textures(6, size=32, seed=seed)
@@ -264,7 +264,7 @@ def test_train_cnn_command_writes_every_output(tmp_path):
 def test_train_cnn_command_refuses_a_bad_ema_decay_by_name(tmp_path, capsys):
     import argparse
 
-    from ssma_learning.ros import cnn_command
+    from ssma_learning.offline import cnn_command
 
     parser = argparse.ArgumentParser()
     cnn_command.add_arguments(parser)

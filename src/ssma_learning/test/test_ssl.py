@@ -218,7 +218,7 @@ def test_checkpoint_round_trip_through_load_segmenter(tmp_path):
 
 
 def test_minutes_to_90pct_counts_only_a_trained_head():
-    from ssma_learning.ros.ssl_command import minutes_to_share
+    from ssma_learning.offline.ssl_report import minutes_to_share
 
     curve = [
         {"minutes": 0.0, "frames": 0, "weak_mean": 60.0},  # the random head: not learning

@@ -24,14 +24,14 @@ COMMANDS = (
     Command("collect", "ssma_eval.scenario", "one headless collection run (sim and driver in lockstep, its bag) into results/"),
     Command("summary", "ssma_eval.bag_summary", "summarize the simulated run in a bag"),
     Command("bag-hash", "ssma_eval.bag_hash", "per-topic content hashes of a bag (same seed, same hashes)"),
-    Command("dataset", "ssma_learning.ros.dataset_command", "labeled proprioceptive windows from sim bags"),
+    Command("dataset", "ssma_learning.offline.dataset_command", "labeled proprioceptive windows from sim bags"),
     Command("train-lstm", "ssma_learning.commands", "train the proprioceptive LSTM (sim or BorealTC logs)"),
-    Command("train-cnn", "ssma_learning.ros.cnn_command", "train the BEV segmentation CNN on bev-dataset runs"),
-    Command("bev-dataset", "ssma_learning.ros.bev_command", "bird's-eye-view images and masks from runs"),
+    Command("train-cnn", "ssma_learning.offline.cnn_command", "train the BEV segmentation CNN on bev-dataset runs"),
+    Command("bev-dataset", "ssma_learning.offline.bev_command", "bird's-eye-view images and masks from runs"),
     Command("map-eval", "ssma_eval.map_eval", "Table 3: CNN, LSTM and combined maps of a run against its ground truth"),
-    Command("train-ssl", "ssma_learning.ros.ssl_command", "self-supervised BEV head from LSTM labels of a drive"),
+    Command("train-ssl", "ssma_learning.offline.ssl_command", "self-supervised BEV head from LSTM labels of a drive"),
     Command("soak", "ssma_eval.soak", "hours of the online stack: memory, rates, restarts, loadable saves"),
-    Command("score-lstm", "ssma_learning.ros.lstm_score_command", "LSTM estimates of drives against ground truth"),
+    Command("score-lstm", "ssma_learning.offline.lstm_score_command", "LSTM estimates of drives against ground truth"),
 )
 
 

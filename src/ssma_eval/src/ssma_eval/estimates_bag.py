@@ -31,6 +31,8 @@ import warnings
 
 import numpy as np
 
+from ssma_learning.ros.messages import mobility_estimate_msg, probs_image_msg, window_middle
+
 #: Topics of the estimates bag.
 PROPRIO_TOPIC = "/mobility/proprio"
 VISUAL_TOPICS = {"cnn": "/cnn/visual_probs", "combined": "/combined/visual_probs"}
@@ -67,7 +69,7 @@ class EstimatesConfig:
 
 
 # ---- the parts of proprio_node and visual_node that make their messages --------------------
-# (ROS nodes and this replay share them; proprio_node/visual_node can call these.)
+# (the messages themselves are built by ssma_learning.ros.messages, as the nodes build theirs)
 
 
 def make_online_estimator(checkpoint: str | pathlib.Path, learning_config: str | pathlib.Path | None = None):
@@ -83,24 +85,6 @@ def make_online_estimator(checkpoint: str | pathlib.Path, learning_config: str |
     return OnlineEstimator(classifier, labeler, OnlineConfig(rate=float(classifier.meta.get("rate", 100.0))))
 
 
-def mobility_estimate_msg(est, frame_id: str, pose_at):
-    """ssma_msgs/MobilityEstimate of an online Estimate; ``pose_at(stamp, pose)`` fills the
-    pose of base_link in ``frame_id`` at the window's middle."""
-    import rospy
-
-    from ssma_msgs.msg import MobilityEstimate
-
-    msg = MobilityEstimate()
-    msg.header.stamp = rospy.Time.from_sec(est.stamp)
-    msg.header.frame_id = frame_id
-    msg.label = est.label
-    msg.probabilities = [float(p) for p in est.probabilities]
-    msg.window_start = est.window_start
-    msg.window_end = est.stamp
-    pose_at(0.5 * (est.window_start + est.stamp), msg.pose)
-    return msg
-
-
 def bev_probabilities(model, bevs: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """P(low, medium, high) per BEV cell (N, H, W, 3) little-endian float32, NaN where
     ``valid`` (N, H, W) is false: visual_node's mobility/visual_probs payload."""
@@ -113,21 +97,6 @@ def bev_probabilities(model, bevs: np.ndarray, valid: np.ndarray) -> np.ndarray:
     probs = np.ascontiguousarray(probs, dtype="<f4")
     probs[~valid] = np.nan
     return probs
-
-
-def probs_image_msg(stamp, frame_id: str, probs: np.ndarray):
-    """sensor_msgs/Image 32FC3 of one (H, W, 3) float32 probability image."""
-    from sensor_msgs.msg import Image
-
-    out = Image()
-    out.header.stamp = stamp
-    out.header.frame_id = frame_id
-    out.height, out.width = probs.shape[:2]
-    out.encoding = "32FC3"
-    out.is_bigendian = 0
-    out.step = out.width * 12
-    out.data = np.ascontiguousarray(probs, dtype="<f4").tobytes()
-    return out
 
 
 def map_geometry(bev, ground_z: float) -> dict[str, float]:
@@ -272,12 +241,12 @@ class _Writer:
                 self.next_tick = stamp
             while stamp >= self.next_tick:
                 est = self.estimator.estimate()
-                if est is not None and self._in_tf_gap(0.5 * (est.window_start + est.stamp)):
+                if est is not None and self._in_tf_gap(window_middle(est)):
                     self.in_tf_gap["estimates"] += 1
                 elif est is not None:
-                    self._write(
-                        PROPRIO_TOPIC, mobility_estimate_msg(est, cfg.proprio_frame, self._pose_at), self.next_tick
-                    )
+                    out = mobility_estimate_msg(est, cfg.proprio_frame)
+                    self._pose_at(window_middle(est), out.pose)
+                    self._write(PROPRIO_TOPIC, out, self.next_tick)
                 self.next_tick += 1.0 / cfg.proprio_rate
         if topic == "/tf_static":
             self.track.add(msg, True)

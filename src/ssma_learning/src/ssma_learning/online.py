@@ -1,7 +1,7 @@
 """Online proprioceptive estimation: a sliding buffer of IMU and vehicle-state samples,
 the trained classifier on its newest window, and the Go/No-Go labeler's events. ROS-free.
 
-The node (ssma_learning.ros.proprio_node) feeds samples in with their stamps and asks
+The node (ssma_learning.ros.nodes.proprio_node) feeds samples in with their stamps and asks
 for an estimate at its own rate; everything here takes explicit times.
 """
 

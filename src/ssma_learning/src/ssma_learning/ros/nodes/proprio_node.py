@@ -36,6 +36,7 @@ from ssma_learning.checkpoint import CheckpointError, load_checkpoint
 from ssma_learning.config import ConfigError, default_config_path, from_mapping, load_yaml
 from ssma_learning.labeling import GoNoGoLabeler, LabelerConfig
 from ssma_learning.online import STATE_FIELDS, OnlineConfig, OnlineEstimator
+from ssma_learning.ros.messages import mobility_estimate_msg, window_middle
 from ssma_learning.stamp_guard import STAMP_REASONS, StampGuard, StampLimits
 from ssma_msgs.msg import GoNoGo, MobilityEstimate, VehicleState
 
@@ -189,15 +190,9 @@ class ProprioNode:
 
     def _publish(self, est, events) -> None:
         if est is not None:
-            msg = MobilityEstimate()
-            msg.header.stamp = rospy.Time.from_sec(est.stamp)
-            msg.header.frame_id = self.frame_id
-            msg.label = est.label
-            msg.probabilities = [float(p) for p in est.probabilities]
-            msg.window_start = est.window_start
-            msg.window_end = est.stamp
+            msg = mobility_estimate_msg(est, self.frame_id)
             length = est.stamp - est.window_start
-            if not self._pose_at(0.5 * (est.window_start + est.stamp), length, msg.pose):
+            if not self._pose_at(window_middle(est), length, msg.pose):
                 msg.header.frame_id = ""
                 self.faults["estimates_without_pose"] += 1
             self.est_pub.publish(msg)

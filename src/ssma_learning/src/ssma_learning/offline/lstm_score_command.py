@@ -2,7 +2,7 @@
 
     ssma score-lstm RUN... --lstm CKPT --out DIR
 
-Each RUN/collect.bag is replayed as ``ssma train-ssl`` does (``ssl_command.replay_drive``):
+Each RUN/collect.bag is replayed as ``ssma train-ssl`` does (``ssma_learning.ros.drive_replay``):
 IMU and vehicle state feed an ``OnlineEstimator`` with the --lstm checkpoint, asked for an
 estimate at --rate Hz (10, proprio_node's rate) of sim time. What is scored against what:
 
@@ -33,6 +33,8 @@ import sys
 
 import numpy as np
 
+from ssma_learning.ros.footprint import footprint_class
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("runs", nargs="+", type=pathlib.Path, metavar="RUN", help="scenario run folders")
@@ -43,16 +45,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--footprint-length", type=float, default=1.30, metavar="M")
     parser.add_argument("--footprint-width", type=float, default=0.77, metavar="M")
     parser.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
-
-
-def footprint_class(gt, pose, length: float, width: float) -> int | None:
-    """Majority class (0..2) of the labeled ground-truth cells under the footprint at ``pose``."""
-    from ssma_learning.label_projection import footprint_points
-
-    x, y = footprint_points(pose, length, width)
-    classes = gt.lookup(x, y)
-    counts = np.bincount(classes[classes < 3], minlength=3)
-    return int(np.argmax(counts)) if counts.sum() else None
 
 
 def _recalls(cm: np.ndarray) -> dict:
@@ -66,7 +58,7 @@ def score_run(run: pathlib.Path, lstm: pathlib.Path, args) -> dict:
     from ssma_learning.bev_labels import GroundTruthMap, WeakLabelConfig, weak_class_map
     from ssma_learning.label_projection import PoseHistory
     from ssma_learning.ros.bag_source import run_seed
-    from ssma_learning.ros.ssl_command import make_estimator, replay_drive
+    from ssma_learning.ros.drive_replay import make_estimator, replay_drive
 
     bag = run / "collect.bag"
     gt = GroundTruthMap.load(run / "ground_truth")
