@@ -42,6 +42,8 @@ from ssma_eval.scenario import free_port, ros_environment
 
 #: Nodes watched, by their ROS names in launch/soak.launch.
 NODES = ("/sim", "/driver", "/proprio", "/ssl", "/map")
+#: Rates printed with each sample (all of TOPICS go to soak.json's samples).
+RATES_PRINTED = ("/camera/image_raw", "/mobility/proprio", "/mobility/visual_probs")
 #: The node whose RSS is judged net of the map it holds, and its /diagnostics keys.
 MAP_NODE = "/map"
 MAP_KEYS = {"tree memory MB": "tree_mb", "explored area m2": "explored_m2"}
@@ -374,8 +376,10 @@ def run_soak(config: SoakConfig, run: pathlib.Path, out: pathlib.Path) -> int:
                 nodes = {n: (p, rss_kb(p) if p else None) for n, p in pids.items()}
                 samples.append({"t": round(t, 1), "nodes": nodes, "map": monitor.map_sample()})
                 rates = monitor.rates()
+                samples[-1]["rates"] = {topic: round(hz, 2) for topic, hz in rates.items()}  # over the last window
                 summary = ", ".join(f"{n} {(v[1] or 0) / 1024:.0f} MB" for n, v in samples[-1]["nodes"].items() if v)
-                print(f"ssma soak: {t / 3600:.2f} h: {summary}; camera {rates['/camera/image_raw']:.2f} Hz", flush=True)
+                hz = ", ".join(f"{topic.rsplit('/', 1)[-1]} {rates[topic]:.2f}" for topic in RATES_PRINTED)
+                print(f"ssma soak: {t / 3600:.2f} h: {summary}; Hz: {hz}", flush=True)
                 next_sample += config.sample
             if t >= next_save:
                 saves.append(monitor.save_and_check(len(saves)))
