@@ -33,7 +33,9 @@ target_include_directories(map_node PRIVATE src/ros ${catkin_INCLUDE_DIRS})
 target_link_libraries(map_node ssma_map_core ssma_config_ros ${catkin_LIBRARIES})
 add_dependencies(map_node ${catkin_EXPORTED_TARGETS})
 
-add_executable(map_bench src/tools/map_bench.cpp)
+# map_ros_config.cpp is ROS-free: the bench reads config/map.yaml knowing map_node's keys.
+add_executable(map_bench src/tools/map_bench.cpp src/ros/map_ros_config.cpp)
+target_include_directories(map_bench PRIVATE src/ros)
 target_link_libraries(map_bench ssma_map_core)
 
 if(CATKIN_ENABLE_TESTING)

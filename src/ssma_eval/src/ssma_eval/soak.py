@@ -15,13 +15,13 @@ to the end, no node restarted (same PID throughout), every topic's rate over the
 is within ``--rate-tolerance`` (5 %) of its nominal rate, and every save loaded.
 
 map_node's memory holds the map, which grows while the vehicle explores a new part of the
-world, and more than the octree's own ``memoryUsage()`` (its latched grids and markers,
-and the buffers each publication of them takes, grow with the map too): its growth is
-judged beyond what the map explains: its RSS per m² explored ("explored area m2" on its
-/diagnostics, sampled with the RSS) is measured from the first sample to the one at
-``--settle``, and the growth is that of the RSS at the end over the RSS at ``--settle`` plus
-that rate times the area explored since, so that memory that grows with time and not with
-the map fails it. The table gives the area and the tree's memory beside it.
+world: its growth is judged net of the octree ("tree memory MB" on its /diagnostics, sampled
+with the RSS), from the sample at half the run to the end, so that memory that grows with time
+and not with the map fails it. (Its first hour also fills the heap with the transient buffers
+of the largest evidence updates; the 2-hour run of session 11 had RSS less octree 63 -> 170 MB
+over the first 31 minutes, then 152-161 MB.) The table gives the area and the tree's memory
+beside it. Each sample also records every node's CPU seconds (``cpu_s``, utime + stime), and
+each printed line the CPU share of every node since the previous sample.
 """
 
 from __future__ import annotations
@@ -90,26 +90,46 @@ def rss_kb(pid: int) -> int | None:
     return None
 
 
-def _rss_area(sample: dict | None, name: str) -> tuple[float | None, float | None]:
-    """(RSS in kB, explored m²) of a node at a sample (None where unknown)."""
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time of a process in s (None when it is gone)."""
+    try:
+        fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _net_rss(sample: dict | None, name: str) -> float | None:
+    """RSS in kB of a node at a sample; for map_node, less its octree's memory."""
     entry = (sample or {}).get("nodes", {}).get(name)
     rss = float(entry[1]) if entry and entry[1] else None
-    return rss, (sample or {}).get("map", {}).get("explored_m2")
+    if rss is None or name != MAP_NODE:
+        return rss
+    tree_mb = (sample or {}).get("map", {}).get("tree_mb")
+    return None if tree_mb is None else rss - tree_mb * 1e6 / 1024
 
 
-def _growth(first: dict | None, settled: dict | None, last: dict | None, name: str) -> float | None:
-    """RSS growth from ``settled`` to ``last``; for map_node, beyond the RSS the map's growth
-    explains at its rate per m² from ``first`` to ``settled``."""
-    (r0, a0), (r1, a1), (r2, a2) = (_rss_area(s, name) for s in (first, settled, last))
+def _growth(settled: dict | None, middle: dict | None, last: dict | None, name: str) -> float | None:
+    """RSS growth from ``settled`` to ``last``; for map_node, of its RSS less the octree from
+    ``middle`` (half the run) to ``last``."""
+    start = middle if name == MAP_NODE else settled
+    r1, r2 = _net_rss(start, name), _net_rss(last, name)
     if not r1 or r2 is None:
         return None
-    expected = r1
-    if name == MAP_NODE:
-        if r0 is None or None in (a0, a1, a2):
-            return None
-        per_m2 = (r1 - r0) / (a1 - a0) if a1 > a0 else 0.0
-        expected = r1 + max(per_m2, 0.0) * (a2 - a1)
-    return (r2 - expected) / r1
+    return (r2 - r1) / r1
+
+
+def cpu_shares(samples: list[dict]) -> str:
+    """Each node's CPU share (% of one core per s of wall time) between the last two samples."""
+    if len(samples) < 2:
+        return "-"
+    (a, b), parts = samples[-2:], []
+    dt = b.get("wall") and a.get("wall") and b["wall"] - a["wall"]
+    for name, c1 in b.get("cpu_s", {}).items():
+        c0 = a.get("cpu_s", {}).get(name)
+        if dt and c0 is not None and c1 is not None and c1 >= c0:
+            parts.append(f"{name} {100 * (c1 - c0) / dt:.0f} %")
+    return ", ".join(parts) or "-"
 
 
 def evaluate(samples: list[dict], rates: dict[str, float], saves: list[dict], config: SoakConfig) -> dict:
@@ -117,13 +137,13 @@ def evaluate(samples: list[dict], rates: dict[str, float], saves: list[dict], co
     the final rates and saves."""
     nodes = {}
     settled = next((s for s in samples if s["t"] >= config.settle), None)
-    first = samples[0] if samples else None
     last = samples[-1] if samples else None
+    middle = next((s for s in samples if s["t"] >= last["t"] / 2), None) if last else None
     for name in NODES:
         pids = {s["nodes"][name][0] for s in samples if s["nodes"].get(name)}
         start = settled["nodes"].get(name) if settled else None
         end = last["nodes"].get(name) if last else None
-        growth = _growth(first, settled, last, name)
+        growth = _growth(settled, middle, last, name)
         nodes[name] = {
             "rss_mb_settled": None if not start or not start[1] else round(start[1] / 1024, 1),
             "rss_mb_end": None if not end or not end[1] else round(end[1] / 1024, 1),
@@ -165,7 +185,7 @@ def table(verdict: dict, sim_s: float, wall_s: float) -> str:
     if m.get("tree_mb_end") is not None:
         lines += [
             "",
-            f"{MAP_NODE}'s growth is beyond what its map explains (its RSS per m2 explored over the first samples): "
+            f"{MAP_NODE}'s growth is that of its RSS less its octree from half the run to the end: "
             f"explored area {m.get('explored_m2_settled')} -> {m.get('explored_m2_end')} m2, "
             f"the octree {m.get('tree_mb_settled')} -> {m['tree_mb_end']} MB",
         ]
@@ -374,12 +394,13 @@ def run_soak(config: SoakConfig, run: pathlib.Path, out: pathlib.Path) -> int:
             if t >= next_sample:
                 pids = monitor.pids()
                 nodes = {n: (p, rss_kb(p) if p else None) for n, p in pids.items()}
-                samples.append({"t": round(t, 1), "nodes": nodes, "map": monitor.map_sample()})
+                cpu = {n: cpu_seconds(p) if p else None for n, p in pids.items()}
+                samples.append({"t": round(t, 1), "wall": round(time.monotonic() - wall0, 1), "nodes": nodes, "map": monitor.map_sample(), "cpu_s": cpu})
                 rates = monitor.rates()
                 samples[-1]["rates"] = {topic: round(hz, 2) for topic, hz in rates.items()}  # over the last window
                 summary = ", ".join(f"{n} {(v[1] or 0) / 1024:.0f} MB" for n, v in samples[-1]["nodes"].items() if v)
                 hz = ", ".join(f"{topic.rsplit('/', 1)[-1]} {rates[topic]:.2f}" for topic in RATES_PRINTED)
-                print(f"ssma soak: {t / 3600:.2f} h: {summary}; Hz: {hz}", flush=True)
+                print(f"ssma soak: {t / 3600:.2f} h: {summary}; Hz: {hz}; CPU {cpu_shares(samples)}", flush=True)
                 next_sample += config.sample
             if t >= next_save:
                 saves.append(monitor.save_and_check(len(saves)))

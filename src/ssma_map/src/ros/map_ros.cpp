@@ -59,7 +59,7 @@ MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_bu
     if (!map_.load(cfg_.load_path, &error)) throw std::runtime_error("refusing map file: " + error);
     const MapStats st = map_.stats();
     ROS_INFO("map: loaded %s: %zu nodes, %.1f m^2 with classes", cfg_.load_path.c_str(), st.nodes, st.explored_area_m2);
-    dirty_ = true;
+    grid_dirty_ = markers_dirty_ = true;
   } else if (cfg_.resume) {
     resume();
   }
@@ -75,7 +75,7 @@ MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_bu
   save_srv_ = pnh.advertiseService("save_map", &MapNode::onSave, this);
   clear_srv_ = pnh.advertiseService("clear_map", &MapNode::onClear, this);
   publish_timer_ = nh.createTimer(ros::Duration(1.0 / cfg_.publish_rate), [this](const ros::TimerEvent&) {
-    if (dirty_) publishProducts();
+    publishProducts(false);
   });
   diag_timer_ = nh.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) { publishDiagnostics(); });
   if (cfg_.autosave_period > 0)
@@ -97,7 +97,7 @@ void MapNode::resume() {
   const MapStats st = map_.stats();
   ROS_INFO("map: resumed from %s: %zu nodes, %.1f m^2 with classes", path.c_str(), st.nodes, st.explored_area_m2);
   resumed_from_ = path;
-  dirty_ = true;
+  grid_dirty_ = markers_dirty_ = true;
 }
 
 void MapNode::autosave() {
@@ -188,7 +188,7 @@ void MapNode::onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg) {
     return;
   }
   ++proprio_.used;
-  dirty_ = unsaved_ = true;
+  grid_dirty_ = markers_dirty_ = unsaved_ = true;
 }
 
 void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
@@ -221,7 +221,7 @@ void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
   bev.probs = probs.data();
   map_.addVisual(bev_in_map, bev);
   ++visual_.used;
-  dirty_ = unsaved_ = true;
+  grid_dirty_ = markers_dirty_ = unsaved_ = true;
 }
 
 void MapNode::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg) {
@@ -263,28 +263,39 @@ void MapNode::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg) {
   points_ += st.points - st.dropped_nonfinite;
   nonfinite_points_ += st.dropped_nonfinite;
   ++cloud_.used;
-  dirty_ = unsaved_ = true;
+  grid_dirty_ = markers_dirty_ = unsaved_ = true;
 }
 
-void MapNode::publishProducts() {
-  dirty_ = false;
-  const GridSpec spec = map_.exploredGridSpec();
-  const ClassGrid grid = map_.classGrid(spec);
-  nav_msgs::OccupancyGrid m;
-  m.header.stamp = ros::Time::now();
-  m.header.frame_id = cfg_.map_frame;
-  m.info.map_load_time = m.header.stamp;
-  m.info.resolution = static_cast<float>(spec.resolution);
-  m.info.width = static_cast<uint32_t>(spec.width);
-  m.info.height = static_cast<uint32_t>(spec.height);
-  m.info.origin.position.x = spec.origin_x - 0.5 * spec.resolution;
-  m.info.origin.position.y = spec.origin_y - 0.5 * spec.resolution;
-  m.info.origin.orientation.w = 1.0;
-  m.data = grid.classes;
-  grid_pub_.publish(m);
-  m.data = map_.costGrid(grid);
-  cost_pub_.publish(m);
-  if (cfg_.markers) publishMarkers();
+void MapNode::publishProducts(bool always) {
+  // Lazy, as ROS publishers go: a product nobody subscribes to is not built (at 9,000 m2 the
+  // grids take ~90 ms and the marker cubes ~135 ms of tree walking each). It stays dirty, so a
+  // subscriber that connects later gets the current map at the next period, after the latched
+  // (possibly older) copy. `always`: publish regardless (clear_map's empty grids).
+  const bool grid = grid_dirty_ && (always || grid_pub_.getNumSubscribers() > 0 || cost_pub_.getNumSubscribers() > 0);
+  const bool markers = cfg_.markers && markers_dirty_ && (always || marker_pub_.getNumSubscribers() > 0);
+  if (grid) {
+    grid_dirty_ = false;
+    const GridSpec spec = map_.exploredGridSpec();
+    const ClassGrid classes = map_.classGrid(spec);
+    nav_msgs::OccupancyGrid m;
+    m.header.stamp = ros::Time::now();
+    m.header.frame_id = cfg_.map_frame;
+    m.info.map_load_time = m.header.stamp;
+    m.info.resolution = static_cast<float>(spec.resolution);
+    m.info.width = static_cast<uint32_t>(spec.width);
+    m.info.height = static_cast<uint32_t>(spec.height);
+    m.info.origin.position.x = spec.origin_x - 0.5 * spec.resolution;
+    m.info.origin.position.y = spec.origin_y - 0.5 * spec.resolution;
+    m.info.origin.orientation.w = 1.0;
+    m.data = classes.classes;
+    grid_pub_.publish(m);
+    m.data = map_.costGrid(classes);
+    cost_pub_.publish(m);
+  }
+  if (markers) {
+    markers_dirty_ = false;
+    publishMarkers();
+  }
 }
 
 void MapNode::publishMarkers() {
@@ -420,7 +431,8 @@ bool MapNode::onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& r
 bool MapNode::onClear(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
   map_.clear();
   unsaved_ = true;    // an autosave then holds the empty map, which a respawned node resumes
-  publishProducts();  // empty grids tell consumers the old ones are gone
+  grid_dirty_ = markers_dirty_ = true;
+  publishProducts(true);  // empty grids tell consumers the old ones are gone
   res.success = true;
   res.message = "map cleared";
   return true;

@@ -64,7 +64,7 @@ class MapNode {
   void onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg);
   bool onSave(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
   bool onClear(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
-  void publishProducts();
+  void publishProducts(bool always);
   void publishMarkers();
   void publishDiagnostics();
   /// false (counted in `count`) when `stamp` is too far from ROS time (NodeConfig::max_stamp_*).
@@ -100,7 +100,8 @@ class MapNode {
   ros::Time last_now_;
   std::string resumed_from_;  //!< the file loaded by resume ("": none)
   double cloud_seconds_ = 0.0;
-  bool dirty_ = false;  //!< the map changed since the products were last published
+  bool grid_dirty_ = false;     //!< the map changed since the grids were last published
+  bool markers_dirty_ = false;  //!< ... since the markers were
   std::vector<uint8_t> scratch_;
 };
 

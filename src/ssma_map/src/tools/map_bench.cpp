@@ -7,8 +7,12 @@
 // own insertPointCloud(discretize, lazy) + updateInnerOccupancy on the same clouds), visual
 // and proprioceptive evidence. Memory is OcTree::memoryUsage() per square metre.
 //
+// With --load FILE.ot it instead times, on that saved map, what map_node does every publish
+// period (stats, explored grid spec, class grid, cost grid, class voxels): the cost of a big map.
+//
 // Usage: map_bench [--config config/map.yaml] [--scans N] [--points N] [--spacing M] [--baseline]
 //                  [--mark-unknown-free]   (OctoMap's free-space model instead of the config's)
+//                  [--load FILE.ot [--repeat N]]
 #include <octomap/OcTree.h>
 
 #include <chrono>
@@ -21,6 +25,7 @@
 
 #include "ssma_map/config_loader.h"
 #include "ssma_map/mobility_map.h"
+#include "map_ros_config.h"
 
 using namespace ssma_map;
 using Clock = std::chrono::steady_clock;
@@ -84,6 +89,43 @@ long rssBytes() {
   return -1;
 }
 
+// Times the per-publication work of map_node on a saved map.
+int productBench(const MapConfig& config, const std::string& path, int repeat) {
+  MobilityMap map(config);
+  std::string error;
+  if (!map.load(path, &error)) {
+    std::fprintf(stderr, "map_bench: %s\n", error.c_str());
+    return 1;
+  }
+  double t_stats = 0, t_spec = 0, t_grid = 0, t_cost = 0, t_voxels = 0;
+  size_t voxels = 0, cells = 0;
+  MapStats st;
+  for (int k = 0; k < repeat; ++k) {
+    auto t0 = Clock::now();
+    st = map.stats();
+    auto t1 = Clock::now();
+    const GridSpec spec = map.exploredGridSpec();
+    auto t2 = Clock::now();
+    const ClassGrid grid = map.classGrid(spec);
+    auto t3 = Clock::now();
+    const std::vector<int8_t> cost = map.costGrid(grid);
+    auto t4 = Clock::now();
+    voxels = map.classVoxels().size();
+    auto t5 = Clock::now();
+    cells = cost.size();
+    t_stats += seconds(t0, t1), t_spec += seconds(t1, t2), t_grid += seconds(t2, t3);
+    t_cost += seconds(t3, t4), t_voxels += seconds(t4, t5);
+  }
+  std::printf("{\n  \"map\": \"%s\",\n  \"tree_memory_bytes\": %zu,\n  \"explored_area_m2\": %.1f,\n",
+              path.c_str(), st.memory_bytes, st.explored_area_m2);
+  std::printf("  \"grid_cells\": %zu,\n  \"class_voxels\": %zu,\n", cells, voxels);
+  std::printf("  \"stats_ms\": %.1f,\n  \"explored_grid_spec_ms\": %.1f,\n  \"class_grid_ms\": %.1f,\n",
+              1e3 * t_stats / repeat, 1e3 * t_spec / repeat, 1e3 * t_grid / repeat);
+  std::printf("  \"cost_grid_ms\": %.1f,\n  \"class_voxels_ms\": %.1f\n}\n", 1e3 * t_cost / repeat,
+              1e3 * t_voxels / repeat);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -91,6 +133,8 @@ int main(int argc, char** argv) {
   int scans = 300, points = 8000;
   double spacing = 0.5;
   bool baseline = false, mark_unknown_free = false;
+  std::string load_path;
+  int repeat = 5;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -112,18 +156,21 @@ int main(int argc, char** argv) {
       baseline = true;
     else if (a == "--mark-unknown-free")
       mark_unknown_free = true;
+    else if (a == "--load")
+      load_path = next();
+    else if (a == "--repeat")
+      repeat = std::stoi(next());
     else {
       std::fprintf(stderr,
                    "usage: map_bench [--config FILE] [--scans N] [--points N] [--spacing M] [--baseline] "
-                   "[--mark-unknown-free]\n");
+                   "[--mark-unknown-free] [--load FILE.ot [--repeat N]]\n");
       return 2;
     }
   }
   MapConfig config;
   if (!config_path.empty()) {
     try {
-      config = loadMapConfigFile(config_path, {"map_frame", "publish_rate", "tf_timeout", "sensor_frame", "map_path",
-                                               "load_path", "visual", "markers"});
+      config = loadMapConfigFile(config_path, nodeConfigKeys());  // map_node's own keys are not the map's
     } catch (const ConfigError& e) {
       std::fprintf(stderr, "map_bench: %s\n", e.what());
       return 2;
@@ -131,6 +178,7 @@ int main(int argc, char** argv) {
   }
 
   if (mark_unknown_free) config.occupancy.mark_unknown_free = true;
+  if (!load_path.empty()) return productBench(config, load_path, std::max(1, repeat));
 
   // Inputs are made up front so that only the map is timed.
   std::mt19937 rng(7);
