@@ -6,12 +6,17 @@ the services that save, load, pause and resume it.
 ``dropped_behind`` when training falls behind or is paused), which trains on each within
 ``train_budget`` of one core (its own CPU time) and then publishes a copy of the head as
 ``model``, the segmenter of the camera images. The trainer is used under ``lock`` only.
+
+The worker thread runs at nice +``TRAIN_NICE`` (Linux niceness is per thread): on a machine
+whose cores the simulator and the other nodes fill, segmenting every camera frame comes
+before training, which only takes longer (measured: docs/experiments.md, "Soak").
 """
 
 from __future__ import annotations
 
 import collections
 import copy
+import os
 import pathlib
 import threading
 import time
@@ -21,6 +26,10 @@ import torch
 from std_srvs.srv import Trigger, TriggerResponse
 
 from ssma_learning.seg_train import SegCheckpointError, load_segmenter
+
+
+#: Niceness added to the training thread (camera frames first when the cores are busy).
+TRAIN_NICE = 10
 
 
 class HeadTraining:
@@ -65,6 +74,10 @@ class HeadTraining:
         threading.Thread(target=self._train_loop, name="ssl_train", daemon=True).start()
 
     def _train_loop(self) -> None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), os.getpriority(os.PRIO_PROCESS, 0) + TRAIN_NICE)
+        except (AttributeError, OSError) as error:  # not Linux, or not allowed: train at the node's priority
+            rospy.logwarn(f"ssl_node: training thread keeps the node's priority ({error})")
         while not rospy.is_shutdown():
             with self.cv:
                 if not self.queue or self.paused:
