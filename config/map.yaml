@@ -24,11 +24,9 @@ fusion:
   proprio_marks_ground: true
   prune_tolerance: 2            # 1/32 nat
 
-footprint:                      # TRACER X, config/vehicle.yaml
-  length: 1.30
-  width: 0.77
-  offset_x: 0.0
-  base_height: 0.17             # base_link is at axle height (wheel_radius)
+# footprint/ (length, width, offset_x, base_height): MapConfig's defaults are config/vehicle.yaml's
+# length, width and wheel_radius (ssma_map's test_config.cpp checks that they agree); set it
+# here only for another vehicle than the one the simulator drives.
 
 grid:                           # /mobility/grid, /mobility/costmap and the saved class grid
   # The simulator's ground-truth lattice (config/world.yaml: 0.25 m, a cell centred on the
@@ -51,11 +49,9 @@ resume: false                   # without load_path: load map_path.ot at start w
 autosave_period: 0.0            # s of ROS time between automatic ~save_map of a changed map (0: off)
 max_stamp_age: 5.0              # s an input's stamp may lag behind ROS time, else skipped ("stale stamp")
 max_stamp_lead: 1.0             # s it may run ahead of ROS time, else skipped ("future stamp")
-visual:                         # geometry of /mobility/visual_probs (see src/ssma_map/README.md)
-  resolution: 0.05              # m per pixel
-  x_min: 2.0                    # m, near edge in the BEV frame
-  y_min: -2.0                   # m, right edge in the BEV frame
-  ground_z: 0.0                 # m, ground plane height in the BEV frame
+# The BEV's geometry comes with it (mobility/visual_geometry, published by visual_node and
+# ssl_node). Only for visual_probs recorded without that topic, give all of it here:
+# visual: {resolution: 0.05, x_min: 2.65, y_min: -3.2, ground_z: -0.17}   # m, BevGrid
 markers:
   enabled: true
   max_voxels: 200000            # cap on the cubes sent per update

@@ -3,9 +3,10 @@
        cnn/map       the CNN's BEV probabilities only        (/cnn/visual_probs)
        lstm/map      the LSTM's proprioceptive estimates only (/mobility/proprio)
        combined/map  proprioception + the self-supervised CNN (/mobility/proprio, /combined/visual_probs)
-     Each map_node takes config/map.yaml; `visual/` describes the BEV the probabilities are on
-     (visual_node's ~map_geometry: default 128 x 128 at 0.05 m, 2.65 m ahead, ground 0.17 m
-     below base_link). ~save_map writes <out_dir>/<name>.ot, .bt and <out_dir>/<name>_grid/.
+     Each map_node takes config/map.yaml. The BEV the probabilities are on is described by
+     mobility/visual_geometry (remapped to /cnn/visual_geometry, /combined/visual_geometry)
+     when the bag has it; the visual_* args (all four, or none) describe it for bags without:
+     ssma map-eval passes each checkpoint's grid (ssma_learning.ros.messages.bev_geometry). ~save_map writes <out_dir>/<name>.ot, .bt and <out_dir>/<name>_grid/.
      player:=rosbag (the default) plays the bag with rosbag play (its clock) at `rate`; with
      pause:=true it starts paused until /play/pause_playback is called with data: false.
      player:=lockstep starts no player: `ssma map-eval` plays the bag itself, each input once
@@ -23,10 +24,10 @@
   <arg name="pause" default="false"/>
   <arg name="player" default="rosbag"/>
   <arg name="lockstep" value="$(eval arg('player') == 'lockstep')"/>
-  <arg name="visual_resolution" default="0.05"/>
-  <arg name="visual_x_min" default="2.65"/>
-  <arg name="visual_y_min" default="-3.2"/>
-  <arg name="visual_ground_z" default="-0.17"/>
+  <arg name="visual_resolution" default=""/>
+  <arg name="visual_x_min" default=""/>
+  <arg name="visual_y_min" default=""/>
+  <arg name="visual_ground_z" default=""/>
   <!-- the self-supervised CNN may be trained on another BEV grid -->
   <arg name="combined_visual_resolution" default="$(arg visual_resolution)"/>
   <arg name="combined_visual_x_min" default="$(arg visual_x_min)"/>
@@ -55,11 +56,12 @@
       <param name="markers/enabled" value="false"/>
       <param name="acknowledge" value="$(arg lockstep)"/>
       <param if="$(arg lockstep)" name="tf_timeout" type="double" value="2.0"/>
-      <param name="visual/resolution" type="double" value="$(arg visual_resolution)"/>
-      <param name="visual/x_min" type="double" value="$(arg visual_x_min)"/>
-      <param name="visual/y_min" type="double" value="$(arg visual_y_min)"/>
-      <param name="visual/ground_z" type="double" value="$(arg visual_ground_z)"/>
+      <param if="$(eval arg('visual_resolution') != '')" name="visual/resolution" type="double" value="$(arg visual_resolution)"/>
+      <param if="$(eval arg('visual_x_min') != '')" name="visual/x_min" type="double" value="$(arg visual_x_min)"/>
+      <param if="$(eval arg('visual_y_min') != '')" name="visual/y_min" type="double" value="$(arg visual_y_min)"/>
+      <param if="$(eval arg('visual_ground_z') != '')" name="visual/ground_z" type="double" value="$(arg visual_ground_z)"/>
       <remap from="mobility/visual_probs" to="/cnn/visual_probs"/>
+      <remap from="mobility/visual_geometry" to="/cnn/visual_geometry"/>
     </node>
   </group>
 
@@ -85,12 +87,13 @@
       <param name="markers/max_voxels" type="int" value="2000000"/>
       <param name="acknowledge" value="$(arg lockstep)"/>
       <param if="$(arg lockstep)" name="tf_timeout" type="double" value="2.0"/>
-      <param name="visual/resolution" type="double" value="$(arg combined_visual_resolution)"/>
-      <param name="visual/x_min" type="double" value="$(arg combined_visual_x_min)"/>
-      <param name="visual/y_min" type="double" value="$(arg combined_visual_y_min)"/>
-      <param name="visual/ground_z" type="double" value="$(arg combined_visual_ground_z)"/>
+      <param if="$(eval arg('combined_visual_resolution') != '')" name="visual/resolution" type="double" value="$(arg combined_visual_resolution)"/>
+      <param if="$(eval arg('combined_visual_x_min') != '')" name="visual/x_min" type="double" value="$(arg combined_visual_x_min)"/>
+      <param if="$(eval arg('combined_visual_y_min') != '')" name="visual/y_min" type="double" value="$(arg combined_visual_y_min)"/>
+      <param if="$(eval arg('combined_visual_ground_z') != '')" name="visual/ground_z" type="double" value="$(arg combined_visual_ground_z)"/>
       <remap from="mobility/proprio" to="/mobility/proprio"/>
       <remap from="mobility/visual_probs" to="/combined/visual_probs"/>
+      <remap from="mobility/visual_geometry" to="/combined/visual_geometry"/>
     </node>
   </group>
 

@@ -3,8 +3,8 @@
      under the vehicle with the LSTM of `lstm`; ssl_node trains the BEV segmenter's head over the
      frozen feature extractor of `extractor` from those estimates and publishes mobility/bev,
      mobility/visual and mobility/visual_probs from the current head; with map:=true a map_node
-     fuses both into the mobility map (its visual/ parameters: ssl_node's default grid,
-     128 x 128 cells of 0.05 m from 2.65 m ahead, ground 0.17 m below base_link).
+     fuses both into the mobility map (the BEV's grid comes from ssl_node, latched on
+     mobility/visual_geometry).
      ssl_node's services: /ssl/save, /ssl/load (both on `checkpoint_path`), /ssl/pause,
      /ssl/resume (std_srvs/Trigger). Poses come from TF map -> base_link. -->
 <launch>
@@ -32,9 +32,5 @@
   <node if="$(arg map)" pkg="ssma_map" type="map_node" name="map" output="screen">
     <rosparam command="load" file="$(dirname)/../config/map.yaml"/>
     <param name="map_path" value="$(arg map_path)"/>
-    <param name="visual/resolution" type="double" value="0.05"/>
-    <param name="visual/x_min" type="double" value="2.65"/>
-    <param name="visual/y_min" type="double" value="-3.2"/>
-    <param name="visual/ground_z" type="double" value="-0.17"/>
   </node>
 </launch>

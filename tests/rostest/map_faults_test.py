@@ -26,7 +26,7 @@ import rostest
 import tf2_ros
 from fault_helpers import Diagnostics, Recorder, SimClock, count, kill, node_pid, respawned, wall_wait
 from geometry_msgs.msg import TransformStamped
-from nav_msgs.msg import OccupancyGrid
+from nav_msgs.msg import MapMetaData, OccupancyGrid
 from sensor_msgs.msg import Image
 
 from ssma_msgs.msg import MobilityEstimate
@@ -65,6 +65,13 @@ class MapFaultsTest(unittest.TestCase):
         cls.diag = Diagnostics(f"{NODE}: inputs")
         cls.proprio = rospy.Publisher("/mobility/proprio", MobilityEstimate, queue_size=50)
         cls.visual = rospy.Publisher("/mobility/visual_probs", Image, queue_size=10)
+        # The BEV's grid, latched (a respawned map_node gets it again): 40 x 80 pixels of
+        # 0.05 m from 2 m ahead, centred on the frame's x axis, on its z = 0.
+        cls.geometry = rospy.Publisher("/mobility/visual_geometry", MapMetaData, queue_size=1, latch=True)
+        geometry = MapMetaData(resolution=0.05, width=80, height=40)
+        geometry.origin.position.x, geometry.origin.position.y = 2.0, -2.0
+        geometry.origin.orientation.w = 1.0
+        cls.geometry.publish(geometry)
         # BEV frames: "bev" shows its images at map y = 20, "bev_far" at y = -30.
         cls.static = tf2_ros.StaticTransformBroadcaster()
         stamp = cls.clock.stamp()
@@ -81,7 +88,14 @@ class MapFaultsTest(unittest.TestCase):
         cls.map_dir = pathlib.Path(rospy.get_param(f"{NODE}/map_path")).parent
         cls.addClassCleanup(shutil.rmtree, cls.map_dir, ignore_errors=True)
         rospy.wait_for_service(f"{NODE}/save_map", timeout=60.0)
-        wall_wait(lambda: cls.proprio.get_num_connections() and cls.visual.get_num_connections(), 20.0)
+        wall_wait(
+            lambda: cls.proprio.get_num_connections()
+            and cls.visual.get_num_connections()
+            and cls.geometry.get_num_connections(),
+            20.0,
+        )
+        if cls.diag.wait_for(lambda v: int(v["visual geometry received"]) >= 1, 30.0) is None:
+            raise RuntimeError(f"map_node did not take the BEV geometry; diagnostics {cls.diag.latest()}")
 
     @classmethod
     def publish_tf(cls):

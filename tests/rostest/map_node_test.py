@@ -15,7 +15,7 @@ import rostest
 import tf2_ros
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TransformStamped
-from nav_msgs.msg import OccupancyGrid
+from nav_msgs.msg import MapMetaData, OccupancyGrid
 from sensor_msgs.msg import Image, PointCloud2, PointField
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -121,10 +121,11 @@ class MapNodeTest(unittest.TestCase):
         cls.proprio = rospy.Publisher("/mobility/proprio", MobilityEstimate, queue_size=20)
         cls.cloud = rospy.Publisher("/vo/points", PointCloud2, queue_size=2)
         cls.visual = rospy.Publisher("/mobility/visual_probs", Image, queue_size=2)
+        cls.geometry = rospy.Publisher("/mobility/visual_geometry", MapMetaData, queue_size=2, latch=True)
         rospy.wait_for_service("/map/save_map", timeout=60.0)
         deadline = rospy.get_time() + 20.0
         while (
-            min(p.get_num_connections() for p in (cls.proprio, cls.cloud, cls.visual)) == 0
+            min(p.get_num_connections() for p in (cls.proprio, cls.cloud, cls.visual, cls.geometry)) == 0
             and rospy.get_time() < deadline
         ):
             rospy.sleep(0.05)
@@ -161,8 +162,8 @@ class MapNodeTest(unittest.TestCase):
         self.assertEqual(diag_value(d, "cloud used"), 1)
 
     def test_1b_visual_probabilities_land_in_the_bev_frame(self):
-        # 40 x 80 pixels at 0.05 m (config/map.yaml visual/): BEV x in [2, 4], y in [-2, 2] of
-        # the frame "odom", i.e. map x in [12, 14]; the left half (y > 0) medium, the right high.
+        # 40 x 80 pixels at 0.05 m, BEV x in [2, 4], y in [-2, 2] of the frame "odom", i.e. map
+        # x in [12, 14]; the left half (y > 0) medium, the right high.
         probs = np.zeros((40, 80, 3), dtype=np.float32)
         probs[:, :40] = [0.1, 0.8, 0.1]
         probs[:, 40:] = [0.1, 0.1, 0.8]
@@ -175,6 +176,17 @@ class MapNodeTest(unittest.TestCase):
         img.is_bigendian = 0
         img.step = 80 * 12
         img.data = probs.tobytes()
+        # Before its geometry (config/map.yaml has no visual/) an image has no place: skipped.
+        self.visual.publish(img)
+        d = self.diag.wait(lambda a: diag_value(a, "visual skipped no geometry") == 1)
+        self.assertIsNotNone(d, "a BEV without geometry is not counted as skipped")
+        self.assertEqual(diag_value(d, "visual used"), 0)
+        geometry = MapMetaData(resolution=0.05, width=80, height=40)
+        geometry.origin.position.x, geometry.origin.position.y = 2.0, -2.0
+        geometry.origin.orientation.w = 1.0
+        self.geometry.publish(geometry)
+        self.assertIsNotNone(self.diag.wait(lambda a: diag_value(a, "visual geometry received") == 1))
+        img.header.stamp = rospy.Time.now()
         self.visual.publish(img)
         g = self.grid.wait(lambda m: cell(m, 13.0, 1.0) == 1 and cell(m, 13.0, -1.0) == 2)
         self.assertIsNotNone(g, "no medium at (13, 1) and high at (13, -1) from the BEV image")
@@ -187,6 +199,17 @@ class MapNodeTest(unittest.TestCase):
         d = self.diag.wait(lambda a: diag_value(a, "visual skipped malformed") == 1)
         self.assertIsNotNone(d, "a non-32FC3 image is not counted as malformed")
         self.assertEqual(diag_value(d, "visual used"), 1)
+        # An image of another size than its geometry's is malformed; a broken geometry is
+        # refused and the last good one kept.
+        small = Image(height=20, width=80, encoding="32FC3", is_bigendian=0, step=80 * 12, data=probs[:20].tobytes())
+        small.header = img.header
+        self.visual.publish(small)
+        self.assertIsNotNone(self.diag.wait(lambda a: diag_value(a, "visual skipped malformed") == 2))
+        self.geometry.publish(MapMetaData(resolution=0.0, width=80, height=40))
+        self.assertIsNotNone(self.diag.wait(lambda a: diag_value(a, "visual geometry refused") == 1))
+        img.header.stamp = rospy.Time.now()
+        self.visual.publish(img)
+        self.assertIsNotNone(self.diag.wait(lambda a: diag_value(a, "visual used") == 2))
 
     def test_2_estimate_without_transform_is_skipped_and_counted(self):
         before = self.diag.wait(lambda a: diag_value(a, "proprio received") is not None)

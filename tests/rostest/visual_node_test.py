@@ -13,6 +13,7 @@ import rostest
 import tf2_ros
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TransformStamped
+from nav_msgs.msg import MapMetaData
 from sensor_msgs.msg import CameraInfo, Image
 
 from ssma_learning.bev import BevConfig, BevProjector
@@ -81,6 +82,7 @@ class VisualNodeTest(unittest.TestCase):
         cls.visual = Last("/mobility/visual", Image)
         cls.probs = Last("/mobility/visual_probs", Image)
         cls.diag = Last("/diagnostics", DiagnosticArray)
+        cls.geometry = Last("/mobility/visual_geometry", MapMetaData)
         cls.image_pub = rospy.Publisher("/camera/image_raw", Image, queue_size=5)
         cls.info_pub = rospy.Publisher("/camera/camera_info", CameraInfo, queue_size=5)
         # rostest names this test process after test-name (visual_node): the node under test gets another name.
@@ -147,6 +149,15 @@ class VisualNodeTest(unittest.TestCase):
         bev_img = np.frombuffer(bev.data, np.uint8).reshape(64, 64, 3)
         np.testing.assert_allclose(p[valid], model.predict_proba(bev_img, mirror=True)[valid], atol=1e-5)
         self.assertGreater(np.abs(p[valid] - model.predict_proba(bev_img, mirror=False)[valid]).max(), 1e-4)
+        # The grid travels with the images: map_node places them with this (BevGrid's numbers).
+        g = self.geometry.wait(lambda m: True, 5.0)
+        self.assertIsNotNone(g, "no latched /mobility/visual_geometry")
+        self.assertEqual((g.width, g.height), (64, 64))
+        self.assertAlmostEqual(g.resolution, 0.1, places=6)
+        o = g.origin.position
+        self.assertAlmostEqual(o.x, BEV.x_min, places=6)
+        self.assertAlmostEqual(o.y, -3.2, places=6)  # the grid is centred on base_link's x axis
+        self.assertAlmostEqual(o.z, -0.17, places=6)
 
     def test_3_wrong_encoding_is_counted_and_the_node_lives(self):
         for _ in range(3):

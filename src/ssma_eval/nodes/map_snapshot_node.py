@@ -53,6 +53,9 @@ class MapSnapshotNode:
         self.render_timeout = float(p.get("render_timeout", 120.0))
         self.margin = float(p.get("margin", 2.0))
         self.scene_pub = rospy.Publisher("~scene", MarkerArray, queue_size=1, latch=True)
+        # map_node builds its markers only while someone subscribes: subscribed from the start,
+        # the latched copy that take() and rviz get is that of the final map.
+        self.interest = rospy.Subscriber(self.map_markers, MarkerArray, lambda _msg: None, queue_size=1)
         self.static_tf = tf2_ros.StaticTransformBroadcaster()
         self.lock = threading.Lock()
         rospy.Service("~take", Trigger, self.on_take)

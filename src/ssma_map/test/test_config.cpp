@@ -65,3 +65,35 @@ TEST(MapConfig, BadKeysAreNamedInFull) {
   EXPECT_EQ(errorOf("map_frame: map", {"map_frame"}), "");
   EXPECT_EQ(errorOf("fusion: 3"), "fusion: expected a map of parameters");
 }
+
+// The BEV's geometry comes on mobility/visual_geometry; visual/ (for bags without it) gives
+// all of it or none.
+TEST(NodeConfig, VisualGeometryIsAllOrNothing) {
+  EXPECT_FALSE(loadNodeConfig(YAML::Load("{}")).visual_given);
+  EXPECT_FALSE(loadNodeConfig(YAML::LoadFile(std::string(SSMA_CONFIG_DIR) + "/map.yaml")).visual_given);
+  const NodeConfig c =
+      loadNodeConfig(YAML::Load("{visual: {resolution: 0.05, x_min: 2.65, y_min: -3.2, ground_z: -0.17}}"));
+  EXPECT_TRUE(c.visual_given);
+  EXPECT_EQ(c.visual_resolution, 0.05);
+  EXPECT_EQ(c.visual_x_min, 2.65);
+  EXPECT_EQ(c.visual_y_min, -3.2);
+  EXPECT_EQ(c.visual_ground_z, -0.17);
+  std::string error;
+  try {
+    loadNodeConfig(YAML::Load("{visual: {resolution: 0.05, x_min: 2.0, y_min: -2.0}}"));
+  } catch (const ConfigError& e) {
+    error = e.what();
+  }
+  EXPECT_EQ(error, "visual/ground_z: missing (visual/ gives the whole BEV geometry or none of it)");
+}
+
+// The footprint is the simulated vehicle's (config/vehicle.yaml, the one description of it):
+// base_link is at axle height, wheel_radius above the ground.
+TEST(MapConfig, FootprintDefaultsAreTheVehicles) {
+  const YAML::Node vehicle = YAML::LoadFile(std::string(SSMA_CONFIG_DIR) + "/vehicle.yaml");
+  const FootprintConfig f;
+  EXPECT_EQ(f.length, vehicle["length"].as<double>());
+  EXPECT_EQ(f.width, vehicle["width"].as<double>());
+  EXPECT_EQ(f.base_height, vehicle["wheel_radius"].as<double>());
+  EXPECT_EQ(f.offset_x, 0.0);
+}

@@ -31,7 +31,8 @@ import warnings
 
 import numpy as np
 
-from ssma_learning.ros.messages import mobility_estimate_msg, probs_image_msg, window_middle
+from ssma_learning.ros.messages import bev_geometry, mobility_estimate_msg, probs_image_msg, window_middle
+from ssma_learning.vehicle import VEHICLE
 
 #: Topics of the estimates bag.
 PROPRIO_TOPIC = "/mobility/proprio"
@@ -51,7 +52,7 @@ class EstimatesConfig:
     visual_rate: float = 2.0
     proprio_frame: str = "odom"  #: proprio_node's ~frame_id
     base_frame: str = "base_link"  #: visual_node's ~base_frame
-    ground_z: float = -0.17  #: visual_node's ~ground_z (m, flat ground in base_link)
+    ground_z: float = VEHICLE.ground_z  #: visual_node's ~ground_z (m, flat ground in base_link)
     batch: int = 8  #: BEV frames per CNN call
     #: s after its stamp a BEV is played: after the transform of its stamp (TF at 50 Hz),
     #: with a margin for map_node's TF listener at a fast replay
@@ -97,16 +98,6 @@ def bev_probabilities(model, bevs: np.ndarray, valid: np.ndarray) -> np.ndarray:
     probs = np.ascontiguousarray(probs, dtype="<f4")
     probs[~valid] = np.nan
     return probs
-
-
-def map_geometry(bev, ground_z: float) -> dict[str, float]:
-    """map_node's ``visual/`` parameters for a BEV grid (visual_node's ~map_geometry)."""
-    return {
-        "resolution": float(bev.resolution),
-        "x_min": float(bev.x_min),
-        "y_min": -0.5 * bev.cols * bev.resolution,
-        "ground_z": float(ground_z),
-    }
 
 
 # ---- the replay of one bag -----------------------------------------------------------------
@@ -375,7 +366,7 @@ def write_estimates_bag(
         key = dataclasses.astuple(seg.bev)
         if key not in projectors:
             projectors[key] = BevProjector(K, T, size, seg.bev, ground_z=config.ground_z)
-        geometry[name] = map_geometry(seg.bev, config.ground_z)
+        geometry[name] = bev_geometry(seg.bev, config.ground_z)
 
     try:
         src = rosbag.Bag(str(collect_bag), "r")

@@ -59,14 +59,15 @@ import numpy as np
 
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
+from ssma_learning.vehicle import VEHICLE
 
 
 @dataclasses.dataclass(frozen=True)
 class ProjectionConfig:
     """How estimates become BEV labels (defaults here; learning.yaml may override)."""
 
-    footprint_length: float = 1.30  #: m along x, centred on base_link (TRACER X bumper to bumper)
-    footprint_width: float = 0.77  #: m along y
+    footprint_length: float = VEHICLE.length  #: m along x, centred on base_link (config/vehicle.yaml)
+    footprint_width: float = VEHICLE.width  #: m along y
     pose_step: float = 0.04  #: m, poses along a window are at most this far apart (half a BEV cell)
     window_fraction: float = 1.0  #: share of each window painted, ending at the window's end
     min_share: float = 0.5  #: a cell's winning class needs more than this share of its votes
@@ -352,7 +353,7 @@ def footprint_cells_seen(
 
 
 def footprint_points(
-    pose: tuple[float, float, float], length: float = 1.30, width: float = 0.77, step: float = 0.1
+    pose: tuple[float, float, float], length: float = VEHICLE.length, width: float = VEHICLE.width, step: float = 0.1
 ) -> tuple[np.ndarray, np.ndarray]:
     """Map (x, y) of a grid of points ``step`` apart covering the footprint at ``pose``."""
     u = np.arange(-0.5 * length + 0.5 * step, 0.5 * length, step)

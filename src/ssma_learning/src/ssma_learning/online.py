@@ -17,6 +17,7 @@ from ssma_learning.checkpoint import MobilityClassifier
 from ssma_learning.datasets import SimArrays, wheel_surface_speed, window_features
 from ssma_learning.features import SimFeatureConfig
 from ssma_learning.labeling import Cause, GoNoGoEvent, GoNoGoLabeler, Mobility
+from ssma_learning.vehicle import VEHICLE
 
 STATE_FIELDS = (
     "accelerator",
@@ -35,7 +36,7 @@ class OnlineConfig:
     rate: float = 100.0  #: Hz, the feature time base (the dataset's)
     buffer: float = 12.0  #: s of samples kept at least (labeler windows need a reference before them)
     max_gap: float = 0.5  #: s; a longer gap in the IMU resets the buffer
-    wheel_radius: float = 0.17  #: m, for the labeler's wheel-spin rule (0: off)
+    wheel_radius: float = VEHICLE.wheel_radius  #: m, for the labeler's wheel-spin rule (0: off)
 
 
 @dataclasses.dataclass

@@ -47,7 +47,8 @@ struct FusionConfig {
   int prune_tolerance = 2;           //!< evidence quanta (1/32 nat) within which children still merge
 };
 
-/// The vehicle's ground footprint in base_link (TRACER X: config/vehicle.yaml).
+/// The vehicle's ground footprint in base_link: config/vehicle.yaml's length, width and wheel_radius
+/// (test_config.cpp FootprintDefaultsAreTheVehicles checks that they agree).
 struct FootprintConfig {
   double length = 1.30;       //!< m along x
   double width = 0.77;        //!< m along y

@@ -63,6 +63,11 @@ MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_bu
   } else if (cfg_.resume) {
     resume();
   }
+  if (cfg_.visual_given) {
+    geometry_.known = true;
+    geometry_.resolution = cfg_.visual_resolution, geometry_.x_min = cfg_.visual_x_min;
+    geometry_.y_min = cfg_.visual_y_min, geometry_.ground_z = cfg_.visual_ground_z;
+  }
   last_now_ = ros::Time::now();
   grid_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/grid", 1, true);
   cost_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/costmap", 1, true);
@@ -72,6 +77,7 @@ MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_bu
   proprio_sub_ = nh.subscribe("mobility/proprio", 50, &MapNode::onProprio, this);
   visual_sub_ = nh.subscribe("mobility/visual_probs", 5, &MapNode::onVisual, this);
   cloud_sub_ = nh.subscribe("vo/points", 5, &MapNode::onCloud, this);
+  geometry_sub_ = nh.subscribe("mobility/visual_geometry", 5, &MapNode::onVisualGeometry, this);
   save_srv_ = pnh.advertiseService("save_map", &MapNode::onSave, this);
   clear_srv_ = pnh.advertiseService("clear_map", &MapNode::onClear, this);
   publish_timer_ = nh.createTimer(ros::Duration(1.0 / cfg_.publish_rate), [this](const ros::TimerEvent&) {
@@ -203,6 +209,17 @@ void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
     return;
   }
   if (!stampOk(msg->header.stamp, &visual_, "visual frame")) return;
+  if (!geometry_.known) {
+    ++visual_.no_geometry;
+    ROS_WARN_THROTTLE(5.0, "map: visual input skipped: no mobility/visual_geometry yet (and no visual/ parameters)");
+    return;
+  }
+  if ((geometry_.cols && msg->width != geometry_.cols) || (geometry_.rows && msg->height != geometry_.rows)) {
+    ++visual_.malformed;
+    ROS_WARN_THROTTLE(5.0, "map: visual input skipped: %ux%u pixels, its geometry says %ux%u", msg->width, msg->height,
+                      geometry_.cols, geometry_.rows);
+    return;
+  }
   Eigen::Isometry3d bev_in_map;
   if (!lookup(msg->header.frame_id, msg->header.stamp, &bev_in_map, &visual_, "visual frame")) return;
   // Rows are copied into a packed float buffer (the message may pad its rows, and its bytes
@@ -214,14 +231,41 @@ void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
   BevGrid bev;
   bev.rows = static_cast<int>(msg->height);
   bev.cols = static_cast<int>(msg->width);
-  bev.resolution = cfg_.visual_resolution;
-  bev.x_min = cfg_.visual_x_min;
-  bev.y_min = cfg_.visual_y_min;
-  bev.ground_z = cfg_.visual_ground_z;
+  bev.resolution = geometry_.resolution;
+  bev.x_min = geometry_.x_min;
+  bev.y_min = geometry_.y_min;
+  bev.ground_z = geometry_.ground_z;
   bev.probs = probs.data();
   map_.addVisual(bev_in_map, bev);
   ++visual_.used;
   grid_dirty_ = markers_dirty_ = unsaved_ = true;
+}
+
+void MapNode::onVisualGeometry(const nav_msgs::MapMetaData::ConstPtr& msg) {
+  const Acknowledge ack{this};
+  ++geometries_received_;
+  const auto& p = msg->origin.position;
+  if (!(std::isfinite(msg->resolution) && msg->resolution > 0.0f) || msg->width == 0 || msg->height == 0 ||
+      !std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+    ++geometries_refused_;
+    ROS_WARN_THROTTLE(5.0, "map: mobility/visual_geometry refused: resolution %g, %ux%u, origin (%g, %g, %g)",
+                      msg->resolution, msg->width, msg->height, p.x, p.y, p.z);
+    return;
+  }
+  BevGeometry g;
+  g.known = true;
+  g.resolution = msg->resolution, g.x_min = p.x, g.y_min = p.y, g.ground_z = p.z;
+  g.cols = msg->width, g.rows = msg->height;
+  if (cfg_.visual_given && (std::abs(g.resolution - cfg_.visual_resolution) > 1e-6 ||
+                            std::abs(g.x_min - cfg_.visual_x_min) > 1e-6 || std::abs(g.y_min - cfg_.visual_y_min) > 1e-6 ||
+                            std::abs(g.ground_z - cfg_.visual_ground_z) > 1e-6))
+    ROS_WARN("map: mobility/visual_geometry (%g m, x_min %g, y_min %g, ground_z %g) replaces the visual/ parameters",
+             g.resolution, g.x_min, g.y_min, g.ground_z);
+  if (!geometry_.known || geometry_.cols != g.cols || geometry_.rows != g.rows || geometry_.x_min != g.x_min ||
+      geometry_.y_min != g.y_min || geometry_.resolution != g.resolution || geometry_.ground_z != g.ground_z)
+    ROS_INFO("map: visual input on a %ux%u grid of %g m from (%g, %g) at z %g", g.cols, g.rows, g.resolution, g.x_min,
+             g.y_min, g.ground_z);
+  geometry_ = g;
 }
 
 void MapNode::onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg) {
@@ -344,7 +388,7 @@ void MapNode::publishDiagnostics() {
   InputCount all;
   for (const InputCount* c : inputs) {
     all.no_transform += c->no_transform, all.malformed += c->malformed, all.nan += c->nan;
-    all.stale += c->stale, all.future += c->future;
+    all.stale += c->stale, all.future += c->future, all.no_geometry += c->no_geometry;
   }
   const bool warn = all.skipped() > last_skipped_ || time_jumps_ > last_time_jumps_;
   s.level = warn ? diagnostic_msgs::DiagnosticStatus::WARN : diagnostic_msgs::DiagnosticStatus::OK;
@@ -367,6 +411,9 @@ void MapNode::publishDiagnostics() {
     s.values.push_back(kv(p + " skipped stale stamp", c->stale));
     s.values.push_back(kv(p + " skipped future stamp", c->future));
   }
+  s.values.push_back(kv("visual skipped no geometry", visual_.no_geometry));
+  s.values.push_back(kv("visual geometry received", geometries_received_));
+  s.values.push_back(kv("visual geometry refused", geometries_refused_));
   s.values.push_back(kv("skipped no transform", all.no_transform));
   s.values.push_back(kv("skipped malformed", all.malformed));
   s.values.push_back(kv("skipped nan", all.nan));

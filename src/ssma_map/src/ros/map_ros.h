@@ -5,8 +5,15 @@
 //   mobility/proprio       ssma_msgs/MobilityEstimate; `pose` is in header.frame_id
 //   mobility/visual_probs  sensor_msgs/Image, encoding 32FC3: P(low), P(medium), P(high) per
 //                          pixel of a bird's-eye view in the frame header.frame_id (looked up
-//                          at header.stamp); geometry from the `visual/` parameters (BevGrid);
-//                          NaN or all-zero pixels are "not observed"
+//                          at header.stamp) on the grid of mobility/visual_geometry (or the
+//                          `visual/` parameters for BEVs without it); NaN or all-zero pixels
+//                          are "not observed"
+//   mobility/visual_geometry  nav_msgs/MapMetaData (latched, from visual_node and ssl_node):
+//                          resolution, width x height = the BEV's columns x rows, and
+//                          origin.position = (x_min, y_min, ground_z) of BevGrid, the near-right
+//                          corner of the grid in the BEV's frame (image row 0 is the far edge,
+//                          column 0 the left: a mirror of an OccupancyGrid's layout, so the
+//                          orientation is not used)
 //   vo/points              sensor_msgs/PointCloud2 with float32 x, y, z; rays start at the
 //                          origin of `sensor_frame` (default: the cloud's frame)
 // Outputs (latched grids)
@@ -23,6 +30,7 @@
 #pragma once
 
 #include <diagnostic_msgs/DiagnosticArray.h>
+#include <nav_msgs/MapMetaData.h>
 #include <ros/ros.h>
 #include <sensor_msgs/Image.h>
 #include <sensor_msgs/PointCloud2.h>
@@ -56,11 +64,19 @@ class MapNode {
     uint64_t nan = 0;           //!< skipped: NaN/inf probabilities or pose (proprio)
     uint64_t stale = 0;         //!< skipped: stamped more than max_stamp_age before ROS time
     uint64_t future = 0;        //!< skipped: stamped more than max_stamp_lead after ROS time
-    uint64_t skipped() const { return no_transform + malformed + nan + stale + future; }
+    uint64_t no_geometry = 0;   //!< skipped: a BEV before any geometry (visual)
+    uint64_t skipped() const { return no_transform + malformed + nan + stale + future + no_geometry; }
+  };
+  /// The BEV grid of the visual input (BevGrid less its pixels).
+  struct BevGeometry {
+    bool known = false;
+    double resolution = 0.0, x_min = 0.0, y_min = 0.0, ground_z = 0.0;
+    uint32_t cols = 0, rows = 0;  //!< 0: any (the `visual/` parameters give no size)
   };
 
   void onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg);
   void onVisual(const sensor_msgs::Image::ConstPtr& msg);
+  void onVisualGeometry(const nav_msgs::MapMetaData::ConstPtr& msg);
   void onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg);
   bool onSave(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
   bool onClear(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
@@ -83,7 +99,9 @@ class MapNode {
   MobilityMap map_;
   tf2_ros::Buffer tf_buffer_;
   tf2_ros::TransformListener tf_listener_;
-  ros::Subscriber proprio_sub_, visual_sub_, cloud_sub_;
+  ros::Subscriber proprio_sub_, visual_sub_, cloud_sub_, geometry_sub_;
+  BevGeometry geometry_;            //!< what visual inputs are placed on
+  uint64_t geometries_received_ = 0, geometries_refused_ = 0;
   ros::Publisher grid_pub_, cost_pub_, marker_pub_, diag_pub_, ack_pub_;
   uint64_t processed_ = 0;  //!< inputs handled (used or skipped), for ~inputs_processed
   /// Publishes ~inputs_processed when it goes out of scope (every return of a callback).

@@ -25,7 +25,14 @@ NodeConfig loadNodeConfig(const YAML::Node& root, std::vector<ConfigOverride>* o
   top.number("max_stamp_age", &c.max_stamp_age, 1e-3, 1e6);
   top.number("max_stamp_lead", &c.max_stamp_lead, 1e-3, 1e6);
   top.boolean("acknowledge", &c.acknowledge);
+  const YAML::Node visual = root.IsMap() ? root["visual"] : YAML::Node();
   YamlReader v = top.sub("visual");
+  if (visual.IsDefined() && !visual.IsNull()) {
+    for (const char* key : {"resolution", "x_min", "y_min", "ground_z"})
+      if (!visual.IsMap() || !visual[key].IsDefined())
+        throw ConfigError(v.name(key) + ": missing (visual/ gives the whole BEV geometry or none of it)");
+    c.visual_given = true;
+  }
   v.number("resolution", &c.visual_resolution, 1e-3, 10.0);
   v.number("x_min", &c.visual_x_min, -1000.0, 1000.0);
   v.number("y_min", &c.visual_y_min, -1000.0, 1000.0);

@@ -37,11 +37,16 @@ struct NodeConfig {
   /// after every input, so that a player in lockstep (ssma map-eval) sends the next one only
   /// once this one is in the map: the map then does not depend on the machine's timing.
   bool acknowledge = false;
-  // Geometry of the visual input (sensor_msgs/Image 32FC3), see BevGrid.
-  double visual_resolution = 0.05;  //!< m per pixel
-  double visual_x_min = 2.0;        //!< m, near edge in the BEV frame
-  double visual_y_min = -2.0;       //!< m, right edge in the BEV frame
-  double visual_ground_z = 0.0;     //!< m, ground plane in the BEV frame
+  /// Geometry of the visual input (sensor_msgs/Image 32FC3, see BevGrid) for BEVs that come
+  /// without their own: the nodes that publish mobility/visual_probs publish the grid's
+  /// geometry beside it (mobility/visual_geometry, latched nav_msgs/MapMetaData), which wins.
+  /// `visual/` (all four keys or none) is for streams and bags without that topic; with
+  /// neither, a visual input is skipped and counted ("no geometry").
+  bool visual_given = false;
+  double visual_resolution = 0.0;  //!< m per pixel
+  double visual_x_min = 0.0;       //!< m, near edge in the BEV frame
+  double visual_y_min = 0.0;       //!< m, right edge in the BEV frame
+  double visual_ground_z = 0.0;    //!< m, ground plane in the BEV frame
   bool markers = true;              //!< publish /mobility/markers
   int max_marker_voxels = 200000;   //!< cap on marker cubes per update
 };

@@ -28,6 +28,7 @@ from ssma_learning.ros.bag_source import (
     read_pose_track,
     run_seed,
 )
+from ssma_learning.vehicle import VEHICLE
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,7 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--length", type=float, default=BevConfig.length, help="m covered ahead")
     parser.add_argument("--width", type=float, default=BevConfig.width, help="m covered across")
     parser.add_argument(
-        "--ground-z", type=float, default=-0.17, help="flat ground's z in base_link (m; base_link is at axle height)"
+        "--ground-z",
+        type=float,
+        default=VEHICLE.ground_z,
+        help="flat ground's z in base_link (m; base_link is at axle height: config/vehicle.yaml)",
     )
     parser.add_argument(
         "--planar-masks",

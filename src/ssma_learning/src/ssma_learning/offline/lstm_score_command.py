@@ -7,7 +7,7 @@ IMU and vehicle state feed an ``OnlineEstimator`` with the --lstm checkpoint, as
 estimate at --rate Hz (10, proprio_node's rate) of sim time. What is scored against what:
 
 - one count per estimate: its label (the argmax class) against the class under the
-  vehicle's footprint (TRACER X, 1.30 m x 0.77 m centred on base_link, sampled every
+  vehicle's footprint (config/vehicle.yaml, TRACER X 1.30 m x 0.77 m, centred on base_link, sampled every
   0.1 m) at the pose of the estimate's time (the window's end, from /ground_truth/odom);
   the footprint's class is the majority class of its labeled samples;
 - full: the footprint looked up in RUN/ground_truth (terrain_class.png);
@@ -34,6 +34,7 @@ import sys
 import numpy as np
 
 from ssma_learning.ros.footprint import footprint_class
+from ssma_learning.vehicle import VEHICLE
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,8 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=pathlib.Path, required=True, metavar="DIR")
     parser.add_argument("--rate", type=float, default=10.0, metavar="HZ", help="estimates per s (default 10)")
     parser.add_argument("--min-move", type=float, default=0.1, metavar="M", help="'moving' subset (default 0.1)")
-    parser.add_argument("--footprint-length", type=float, default=1.30, metavar="M")
-    parser.add_argument("--footprint-width", type=float, default=0.77, metavar="M")
+    parser.add_argument("--footprint-length", type=float, default=VEHICLE.length, metavar="M")
+    parser.add_argument("--footprint-width", type=float, default=VEHICLE.width, metavar="M")
     parser.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
 
 

@@ -49,6 +49,7 @@ from ssma_learning.ros.footprint import footprint_class
 from ssma_learning.ros.poses import FrameSelector
 from ssma_learning.segmentation import MIRROR_AVERAGE
 from ssma_learning.ssl import RETRAIN, SelfSupervisedTrainer, SslConfig
+from ssma_learning.vehicle import VEHICLE
 
 #: validation frames a learning-curve point scores (the final figures score all of them)
 CURVE_FRAMES = 300
@@ -115,7 +116,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a cell's label needs more than this share of the votes of the estimates painting it "
         f"(default {ProjectionConfig.min_share})",
     )
-    parser.add_argument("--ground-z", type=float, default=-0.17, help="flat ground's z in base_link (m)")
+    parser.add_argument(
+        "--ground-z", type=float, default=VEHICLE.ground_z, help="flat ground's z in base_link (m; config/vehicle.yaml)"
+    )
     parser.add_argument(
         "--planar-labels",
         action="store_true",

@@ -1,4 +1,4 @@
-"""The ground-truth class under the vehicle's footprint (TRACER X, 1.30 m x 0.77 m by default).
+"""The ground-truth class under the vehicle's footprint (config/vehicle.yaml: TRACER X, 1.30 m x 0.77 m).
 
 Shared by ``ssma score-lstm`` (the truth an estimate is scored against) and ``ssma train-ssl
 --labels ground-truth`` (the oracle label replacing the LSTM's).

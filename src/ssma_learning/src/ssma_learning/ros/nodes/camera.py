@@ -1,5 +1,6 @@
 """The camera side that visual_node and ssl_node share: camera image -> bird's-eye view ->
-segmentation -> ``mobility/bev``, ``mobility/visual``, ``mobility/visual_probs``.
+segmentation -> ``mobility/bev``, ``mobility/visual``, ``mobility/visual_probs``, and the
+grid's geometry on ``mobility/visual_geometry``.
 
 ``CameraSegmenter`` is their base: it builds the ``BevProjector`` from CameraInfo and the
 camera's TF, checks every image (``SKIP_REASONS``, counted by name), segments it with the
@@ -17,11 +18,12 @@ import rospy
 import tf2_ros
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import MapMetaData
 from sensor_msgs.msg import CameraInfo, Image
 
 from ssma_learning.bev import BevConfig, BevProjector
 from ssma_learning.ros.bag_source import transform_matrix
-from ssma_learning.ros.messages import image_msg
+from ssma_learning.ros.messages import image_msg, visual_geometry_msg
 from ssma_learning.segmentation import images_to_tensor
 from ssma_learning.stamp_guard import StampGuard, StampLimits
 
@@ -71,19 +73,6 @@ def stamp_limits_from_params() -> StampLimits:
     return StampLimits(**values)
 
 
-def set_map_geometry(config: BevConfig, ground_z: float) -> None:
-    """~map_geometry/: map_node's ``visual/`` parameters for the grid, for launch files to copy."""
-    rospy.set_param(
-        "~map_geometry",
-        {
-            "x_min": config.x_min,
-            "y_min": -0.5 * config.cols * config.resolution,
-            "resolution": config.resolution,
-            "ground_z": float(ground_z),
-        },
-    )
-
-
 def rgb_of(msg: Image) -> np.ndarray:
     """The RGB array of an rgb8/bgr8 image that CameraSegmenter._check accepted."""
     img = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.step)[:, : msg.width * 3]
@@ -95,8 +84,9 @@ class CameraSegmenter:
     """Segments every usable camera image with ``self.model`` (which the subclass provides:
     an attribute or a property, read once per image) on the grid ``config``.
 
-    ``__init__`` starts the TF listener on ``tf_buffer`` and advertises the outputs and
-    ``diagnostics``; ``_subscribe_camera`` (called by the subclass once it is ready for
+    ``__init__`` starts the TF listener on ``tf_buffer``, advertises the outputs and
+    ``diagnostics`` and publishes the grid's geometry (latched ``mobility/visual_geometry``,
+    which map_node places the probabilities with); ``_subscribe_camera`` (called by the subclass once it is ready for
     images) subscribes ``camera/camera_info`` and ``camera/image_raw``."""
 
     def __init__(
@@ -123,6 +113,8 @@ class CameraSegmenter:
         self.class_pub = rospy.Publisher("mobility/visual", Image, queue_size=2)
         self.prob_pub = rospy.Publisher("mobility/visual_probs", Image, queue_size=2)
         self.diag_pub = rospy.Publisher("diagnostics", DiagnosticArray, queue_size=2)
+        self.geometry_pub = rospy.Publisher("mobility/visual_geometry", MapMetaData, queue_size=1, latch=True)
+        self.geometry_pub.publish(visual_geometry_msg(config, ground_z, rospy.Time.now()))
 
     def _subscribe_camera(self) -> None:
         self.info_sub = rospy.Subscriber("camera/camera_info", CameraInfo, self.on_info, queue_size=1)

@@ -12,6 +12,7 @@ import numpy as np
 from ssma_learning.config import ConfigError, from_mapping
 from ssma_learning.segmentation import MIRROR_AVERAGE
 from ssma_learning.stamp_guard import StampLimits
+from ssma_learning.vehicle import VEHICLE
 
 ESTIMATE_REASONS = ("nan_estimate", "bad_probabilities", "bad_label", "bad_window")
 #: estimates refused for their stamp (StampGuard's reasons, prefixed)
@@ -36,7 +37,7 @@ class SslNodeConfig:
     max_pose_gap: float = 0.5
     spacing: float = 0.5  #: m driven between frames handed to the labeler (as ssma train-ssl)
     turn: float = 0.2  #: or rad turned
-    ground_z: float = -0.17  #: m, flat ground in base_frame (base_link at axle height)
+    ground_z: float = VEHICLE.ground_z  #: m, flat ground in base_frame (base_link at axle height)
     max_window: float = 10.0  #: s, longest estimate window accepted
     train_budget: float = 0.5  #: share of one core the training thread may use (CPU time)
     train_queue: int = 32  #: labeled frames waiting for training at most (frames retire in bursts)

@@ -24,8 +24,8 @@ a ``FrameLabeler`` paints back into earlier BEV frames.
   uses at most ``~train_budget`` of one core (its own CPU time), and a copy of the head becomes
   the model that segments the camera images.
 - Outputs, for every camera image, from the current head: ``mobility/bev``, ``mobility/visual``,
-  ``mobility/visual_probs`` exactly as visual_node (map_node consumes them; ``~map_geometry`` is
-  written the same way); ``diagnostics`` at 1 Hz of ROS time.
+  ``mobility/visual_probs`` and ``mobility/visual_geometry`` exactly as visual_node (map_node
+  consumes them); ``diagnostics`` at 1 Hz of ROS time.
 - Services, std_srvs/Trigger: ``~save`` writes the current segmenter (extractor + head) to
   ``~checkpoint_path`` atomically (load_segmenter and visual_node read it); ``~load`` replaces
   the head by that file's (same extractor and grid, else refused; the optimiser starts afresh);
@@ -78,7 +78,6 @@ from ssma_learning.ros.nodes.camera import (
     ParamError,
     bev_config_from_params,
     rgb_of,
-    set_map_geometry,
 )
 from ssma_learning.ros.nodes.ssl_config import (
     ESTIMATE_REASONS,
@@ -106,7 +105,7 @@ class SslNode(CameraSegmenter):
 
     def __init__(self):
         params = dict(rospy.get_param("~", {}))
-        sections = {k: params.pop(k, None) for k in ("ssl", "projection", "bev", "map_geometry")}
+        sections = {k: params.pop(k, None) for k in ("ssl", "projection", "bev")}
         ns = rospy.get_name()
         self.cfg = cfg = config_from_params(SslNodeConfig, params, ns)
         if not cfg.extractor:
@@ -116,7 +115,6 @@ class SslNode(CameraSegmenter):
         source = load_segmenter(cfg.extractor)  # SegCheckpointError names the path
         config = bev_config_from_params(source.bev)
         checkpoint_path = pathlib.Path(cfg.checkpoint_path or pathlib.Path(rospkg.get_ros_home()) / "ssl_node.pt")
-        set_map_geometry(config, cfg.ground_z)
         self.stats = collections.Counter()
         meta = {"extractor": cfg.extractor, "node": ns, "ssl_config": dataclasses.asdict(ssl_cfg)}
         trainer = SelfSupervisedTrainer(source.model, ssl_cfg)

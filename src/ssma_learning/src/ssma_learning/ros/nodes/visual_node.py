@@ -21,14 +21,16 @@ segmented; a CameraInfo with a zero size or non-finite or non-positive focal len
 ignored (``bad_camera_info``); ``time_jumped_back`` counts the clock going back (nothing here
 depends on it: images of the previous timeline are then ``future_stamp``).
 
-Grid layout (BevConfig): row 0 is the farthest row, column 0 the leftmost. map_node's
-``visual/`` parameters must describe the same grid: ``x_min`` = bev/x_min,
-``y_min`` = -bev/width / 2, ``resolution`` = bev/resolution, ``ground_z`` = ~ground_z;
-the node also writes them under its private ``~map_geometry/`` for launch files to copy.
+Grid layout (BevConfig): row 0 is the farthest row, column 0 the leftmost. The grid's
+geometry goes out beside the images, latched, on ``mobility/visual_geometry``
+(nav_msgs/MapMetaData: resolution, columns x rows, origin.position = (``x_min`` = bev/x_min,
+``y_min`` = -bev/width / 2, ``ground_z`` = ~ground_z) in base_frame), which map_node places
+the probabilities with.
 
 Parameters: ``~checkpoint`` (required, from ``ssma train-cnn``); ``~bev/x_min``,
 ``~bev/length``, ``~bev/width``, ``~bev/resolution`` (default: the checkpoint's grid);
-``~ground_z`` (m, flat ground in base_link; default -0.17, base_link at axle height);
+``~ground_z`` (m, flat ground in base_link; default minus config/vehicle.yaml's wheel_radius:
+base_link is at axle height);
 ``~base_frame`` (default base_link); ``~mirror_average`` (default true: the probabilities are
 the mean of the BEV's and of its mirror's, ``MobileNetSegmenter.probabilities``; false halves
 the inference time); ``~max_stamp_age``, ``~max_stamp_lead`` (s, ``StampLimits``).
@@ -51,11 +53,11 @@ from ssma_learning.ros.nodes.camera import (
     CameraSegmenter,
     ParamError,
     bev_config_from_params,
-    set_map_geometry,
     stamp_limits_from_params,
 )
 from ssma_learning.seg_train import SegCheckpointError, load_segmenter
 from ssma_learning.segmentation import MIRROR_AVERAGE
+from ssma_learning.vehicle import VEHICLE
 
 
 class VisualNode(CameraSegmenter):
@@ -68,7 +70,7 @@ class VisualNode(CameraSegmenter):
         self.segmenter = load_segmenter(path)  # SegCheckpointError names the path
         self.model = self.segmenter.model.eval()
         config = bev_config_from_params(self.segmenter.bev)
-        ground_z = rospy.get_param("~ground_z", -0.17)
+        ground_z = rospy.get_param("~ground_z", VEHICLE.ground_z)
         if isinstance(ground_z, bool) or not isinstance(ground_z, (int, float)) or not math.isfinite(ground_z):
             raise ParamError(f"{rospy.resolve_name('~ground_z')} must be a finite number, got {ground_z!r}")
         base_frame = rospy.get_param("~base_frame", "base_link")
@@ -82,7 +84,6 @@ class VisualNode(CameraSegmenter):
                 config.resolution,
                 self.segmenter.bev.resolution,
             )
-        set_map_geometry(config, ground_z)
         super().__init__(config, ground_z, base_frame, mirror, stamp_limits_from_params(), tf2_ros.Buffer())
         self._subscribe_camera()
         # reset=True: a rospy timer without it dies when ROS time goes back (rosbag play --loop).
