@@ -28,11 +28,16 @@ add_library(ssma_sim_core
   src/config_loader.cpp
   src/ground_truth_io.cpp
   src/camera_model.cpp
-  src/terrain_renderer.cpp)
+  src/terrain_renderer.cpp
+  src/terrain_egl.cpp
+  src/terrain_meshes.cpp
+  src/terrain_lod.cpp
+  src/terrain_programs.cpp)
 target_include_directories(ssma_sim_core PUBLIC include ${BULLET_INCLUDE_DIRS} ${EIGEN3_INCLUDE_DIRS})
 target_link_libraries(ssma_sim_core PUBLIC ssma_config ${BULLET_LIBRARIES} yaml-cpp ${OpenCV_LIBS} OpenGL::OpenGL OpenGL::EGL)
 
-add_executable(sim_node src/ros/sim_node.cpp src/ros/sim_ros.cpp src/ros/bag_recorder.cpp)
+add_executable(sim_node src/ros/sim_node.cpp src/ros/sim_ros.cpp src/ros/sim_ros_lockstep.cpp src/ros/sim_ros_publish.cpp
+  src/ros/bag_recorder.cpp)
 target_include_directories(sim_node PRIVATE src/ros ${catkin_INCLUDE_DIRS})
 target_link_libraries(sim_node ssma_sim_core ssma_config_ros ${catkin_LIBRARIES})
 add_dependencies(sim_node ${catkin_EXPORTED_TARGETS})
@@ -54,6 +59,6 @@ if(CATKIN_ENABLE_TESTING)
   catkin_add_gtest(test_ssma_sim_core test/test_world.cpp test/test_vehicle.cpp test/test_config.cpp)
   target_link_libraries(test_ssma_sim_core ssma_sim_core gtest_main)
   target_compile_definitions(test_ssma_sim_core PRIVATE SSMA_CONFIG_DIR="${CMAKE_CURRENT_SOURCE_DIR}/../../config")
-  catkin_add_gtest(test_ssma_sim_render test/test_camera_renderer.cpp)
+  catkin_add_gtest(test_ssma_sim_render test/test_camera_renderer.cpp test/test_renderer_looks.cpp)
   target_link_libraries(test_ssma_sim_render ssma_sim_core gtest_main)
 endif()

@@ -1,3 +1,7 @@
+// Over 400 lines on purpose: this is the implementation of one class, MobilityOcTree, and
+// its node (the node's evidence, the tree's sorted batch updates and pruning, its checked
+// .ot/.bt file I/O). The three parts share the node layout and the tree's private members;
+// split, they would only scatter one class over files.
 #include "ssma_map/mobility_octree.h"
 
 #include <algorithm>

@@ -1,16 +1,15 @@
-// Tests of CameraModel (pure maths) and TerrainRenderer (headless EGL). The renderer
-// tests skip when no EGL display can be created at all.
+// Tests of CameraModel (pure maths) and of where the TerrainRenderer (headless EGL) puts
+// things: image size, determinism, the sky, projection and obstacles against the pinhole
+// model. Looks, tyre marks and render paths: test_renderer_looks.cpp. The renderer tests
+// skip when no EGL display can be created at all.
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
-#include <array>
+#include <algorithm>
 #include <cmath>
-#include <cstdlib>
-#include <memory>
-#include <string>
-#include <thread>
 #include <vector>
 
+#include "render_test_utils.h"
 #include "ssma_sim/camera_model.h"
 #include "ssma_sim/terrain_renderer.h"
 #include "ssma_sim/world.h"
@@ -18,7 +17,14 @@
 namespace ssma_sim {
 namespace {
 
-constexpr double kDeg = M_PI / 180.0;
+using test::kDeg;
+using test::lum;
+using test::makeRenderer;
+using test::makeType;
+using test::makeWorld;
+using test::pose;
+using test::sixTypes;
+using test::testCamera;
 
 // ---------------------------------------------------------------- CameraModel
 
@@ -96,93 +102,6 @@ TEST(CameraModelTest, PitchPutsBottomEdgeOnGroundAtViewStart) {
     EXPECT_NEAR(hit.x(), k.bumper_x + k.view_start, 1e-9);
     EXPECT_NEAR(hit.y(), 0.0, 1e-9);
   }
-}
-
-// ---------------------------------------------------------------- helpers
-
-TerrainType makeType(int pattern, Eigen::Vector3f base, Eigen::Vector3f second, double scale,
-                     double sinkage = 0.0) {
-  TerrainType t;
-  t.name = "type" + std::to_string(pattern);
-  t.look.pattern = pattern;
-  t.look.base_color = base;
-  t.look.secondary_color = second;
-  t.look.pattern_scale = scale;
-  t.sinkage = {0.0, sinkage};
-  return t;
-}
-
-// The six looks of config/terrain.yaml, in pattern order 0..5.
-std::vector<TerrainType> sixTypes() {
-  return {makeType(0, {0.18f, 0.18f, 0.19f}, {0.30f, 0.30f, 0.31f}, 0.03),
-          makeType(1, {0.30f, 0.42f, 0.12f}, {0.50f, 0.48f, 0.20f}, 0.25),
-          makeType(2, {0.45f, 0.43f, 0.40f}, {0.28f, 0.27f, 0.25f}, 0.06),
-          makeType(3, {0.55f, 0.42f, 0.28f}, {0.45f, 0.34f, 0.22f}, 0.4),
-          makeType(4, {0.23f, 0.16f, 0.09f}, {0.12f, 0.08f, 0.05f}, 0.8, 0.08),
-          makeType(5, {0.88f, 0.90f, 0.95f}, {0.70f, 0.75f, 0.85f}, 1.2, 0.07)};
-}
-
-// Flat (or gently hilly) square world centred on the origin, one patch per type, every
-// sample of type `fill`.
-World makeWorld(double size, double res, std::vector<TerrainType> types, int fill = 0, bool hills = false) {
-  World w;
-  w.resolution = res;
-  w.nx = w.ny = static_cast<int>(std::lround(size / res)) + 1;
-  w.origin_x = w.origin_y = -0.5 * size;
-  w.types = std::move(types);
-  for (size_t t = 0; t < w.types.size(); ++t) {
-    w.patches.push_back(Patch());
-    w.patches.back().type = static_cast<int>(t);
-  }
-  w.heights.assign(size_t(w.nx) * w.ny, 0.0f);
-  w.patch_of.assign(w.heights.size(), static_cast<uint16_t>(fill));
-  if (hills) {
-    for (int iy = 0; iy < w.ny; ++iy) {
-      for (int ix = 0; ix < w.nx; ++ix) {
-        const double x = w.origin_x + ix * res, y = w.origin_y + iy * res;
-        w.heights[size_t(iy) * w.nx + ix] = float(1.5 * std::sin(x / 9.0) * std::cos(y / 11.0));
-      }
-    }
-  }
-  w.lighting.sun_direction = Eigen::Vector3f(0.0f, 0.0f, 1.0f);  // out of every test view
-  return w;
-}
-
-// Camera pose in the map: link frame at `eye`, yawed, pitched down by `pitch`, rolled.
-Eigen::Isometry3d pose(Eigen::Vector3d eye, double yaw, double pitch, double roll = 0.0) {
-  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
-  t.translation() = eye;
-  t.linear() = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitY()) *
-                Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitX()))
-                   .toRotationMatrix();
-  return t * CameraModel::linkToOptical();
-}
-
-CameraModel testCamera(int w = 320, int h = 240) {
-  CameraConfig c;
-  c.width = w;
-  c.height = h;
-  return CameraModel(c, 0.9, 0.35);
-}
-
-// nullptr (and the test skips) only when no EGL display exists at all; any other
-// failure (shader compile, framebuffer) propagates and fails the test.
-std::unique_ptr<TerrainRenderer> makeRenderer(const World& w, const CameraModel& cam) {
-  try {
-    return std::make_unique<TerrainRenderer>(w, cam);
-  } catch (const std::runtime_error& e) {
-    if (std::string(e.what()).find("no EGL display") != std::string::npos) return nullptr;
-    throw;
-  }
-}
-
-#define MAKE_RENDERER_OR_SKIP(var, world, cam)                     \
-  auto var = makeRenderer(world, cam);                             \
-  if (!var) GTEST_SKIP() << "no EGL display on this machine";
-
-double lum(const std::vector<uint8_t>& img, int w, int x, int y) {
-  const uint8_t* p = &img[(size_t(y) * w + x) * 3];
-  return 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
 }
 
 // ---------------------------------------------------------------- renderer
@@ -412,159 +331,6 @@ TEST(TerrainRendererTest, TreeDrawnAtItsPosition) {
   ASSERT_GT(n, 2);
   EXPECT_NEAR(sum / n, uv.x(), 1.0);
   EXPECT_NEAR(n, 2 * tree.radius * cam.fx() / p.z(), 2.5);  // trunk width in pixels
-}
-
-struct Stats {
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  double std_lum = 0, grad_x = 0, grad_y = 0;
-};
-
-Stats stats(const std::vector<uint8_t>& img, int w, int h) {
-  Stats s;
-  double sum = 0, sum2 = 0;
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      for (int c = 0; c < 3; ++c) s.mean[c] += img[(size_t(y) * w + x) * 3 + c];
-      const double l = lum(img, w, x, y);
-      sum += l, sum2 += l * l;
-      if (x + 1 < w) s.grad_x += std::abs(lum(img, w, x + 1, y) - l);
-      if (y + 1 < h) s.grad_y += std::abs(lum(img, w, x, y + 1) - l);
-    }
-  }
-  const double n = double(w) * h;
-  s.mean /= n;
-  s.std_lum = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
-  s.grad_x /= n, s.grad_y /= n;
-  return s;
-}
-
-// Looking straight down at each terrain type: the six patterns must differ clearly.
-TEST(TerrainRendererTest, SixPatternsDiffer) {
-  const CameraModel cam = testCamera();
-  std::vector<Stats> real, grey;
-  for (int pass = 0; pass < 2; ++pass) {
-    std::vector<TerrainType> types = sixTypes();
-    if (pass == 1) {  // identical colours: only the pattern itself can differ
-      for (TerrainType& t : types) t.look.base_color = {0.5f, 0.5f, 0.5f}, t.look.secondary_color = {0.3f, 0.3f, 0.3f};
-    }
-    for (int t = 0; t < 6; ++t) {
-      const World w = makeWorld(20.0, 0.25, types, t);
-      MAKE_RENDERER_OR_SKIP(r, w, cam);
-      std::vector<uint8_t> img;
-      r->render(pose({0.3, -0.2, 2.0}, 0.2, 90 * kDeg), &img);
-      (pass == 0 ? real : grey).push_back(stats(img, 320, 240));
-    }
-  }
-  for (int i = 0; i < 6; ++i) {
-    for (int j = i + 1; j < 6; ++j) {
-      // Real looks: mean colour and texture strength together separate every pair.
-      const double dc = (real[i].mean - real[j].mean).norm();
-      const double dt = std::abs(real[i].std_lum - real[j].std_lum) + std::abs(real[i].grad_x - real[j].grad_x) +
-                        std::abs(real[i].grad_y - real[j].grad_y);
-      EXPECT_GT(dc + dt, 30.0) << "patterns " << i << " and " << j << " look alike";
-      // Same colours: the texture statistics (and pattern-specific tints) still differ.
-      const Stats &a = grey[i], &b = grey[j];
-      const double d = (a.mean - b.mean).norm() + std::abs(a.std_lum - b.std_lum) + std::abs(a.grad_x - b.grad_x) +
-                       std::abs(a.grad_y - b.grad_y);
-      EXPECT_GT(d, 8.0) << "grey patterns " << i << " and " << j << " look alike";
-    }
-  }
-}
-
-// Tyre marks darken deformable ground (mud, snow) and leave hard ground untouched.
-TEST(TerrainRendererTest, TireMarksOnDeformableGroundOnly) {
-  const CameraModel cam = testCamera();
-  const Eigen::Isometry3d t = pose({0, 0, 2.0}, 0.0, 90 * kDeg);
-  for (int type : {0, 4, 5}) {
-    World w = makeWorld(20.0, 0.25, sixTypes(), type);
-    w.lighting.sun_direction = Eigen::Vector3f(0.5f, 0.3f, 0.8f).normalized();  // no glint
-    MAKE_RENDERER_OR_SKIP(r, w, cam);
-    std::vector<uint8_t> before, after;
-    r->render(t, &before);
-    for (int k = 0; k < 20; ++k) r->addTireMark(-0.5 + 0.05 * k, 0.0, 0.15, 0.5f);
-    r->addTireMark(0.0, 0.0, 0.15, 1.0f);  // accumulates, capped at full strength
-    r->render(t, &after);
-    double drop = 0;
-    int n = 0;
-    for (int y = 100; y < 140; ++y) {
-      for (int x = 140; x < 180; ++x) drop += lum(before, 320, x, y) - lum(after, 320, x, y), ++n;
-    }
-    drop /= n;
-    if (type == 0) {
-      EXPECT_TRUE(before == after) << "asphalt must not show tyre marks";
-    } else {
-      EXPECT_GT(drop, 8.0) << "type " << type << " must darken under a tyre mark";
-    }
-  }
-}
-
-// Several renderers live side by side, each with its own context, interleaved.
-TEST(TerrainRendererTest, SeveralRenderersInOneProcess) {
-  const World w1 = makeWorld(30.0, 0.25, sixTypes(), 1, true), w2 = makeWorld(30.0, 0.25, sixTypes(), 2, true);
-  const CameraModel cam = testCamera(), cam2 = testCamera(160, 120);
-  const Eigen::Isometry3d t = pose({-3, 0, 2.0}, 0.2, 15 * kDeg);
-  std::vector<uint8_t> alone1, alone2;
-  {
-    MAKE_RENDERER_OR_SKIP(r, w1, cam);
-    r->render(t, &alone1);
-  }
-  {
-    MAKE_RENDERER_OR_SKIP(r, w2, cam2);
-    r->render(t, &alone2);
-  }
-  MAKE_RENDERER_OR_SKIP(r1, w1, cam);
-  MAKE_RENDERER_OR_SKIP(r2, w2, cam2);
-  std::vector<uint8_t> a, b;
-  for (int k = 0; k < 3; ++k) {
-    r1->render(t, &a);
-    r2->render(t, &b);
-    EXPECT_TRUE(a == alone1);
-    EXPECT_TRUE(b == alone2);
-  }
-  std::thread other([&] { r1->render(t, &a); });  // contexts are not tied to a thread
-  other.join();
-  EXPECT_TRUE(a == alone1);
-  r1.reset();  // the other renderer keeps working after one is destroyed
-  r2->render(t, &b);
-  EXPECT_TRUE(b == alone2);
-}
-
-// The forward fallback (GPUs without ARB_shader_stencil_export) draws the same image.
-TEST(TerrainRendererTest, ForwardPathMatchesDeferred) {
-  World w = makeWorld(40.0, 0.25, sixTypes(), 0, true);
-  for (int iy = 0; iy < w.ny; ++iy) {
-    for (int ix = 0; ix < w.nx; ++ix) w.patch_of[size_t(iy) * w.nx + ix] = static_cast<uint16_t>((ix / 20 + iy / 20) % 6);
-  }
-  const CameraModel cam = testCamera();
-  const Eigen::Isometry3d t = pose({-10, 0, 2.0}, 0.1, 8 * kDeg);
-  std::vector<uint8_t> a, b;
-  {
-    MAKE_RENDERER_OR_SKIP(r, w, cam);
-    r->render(t, &a);
-  }
-  setenv("SSMA_RENDER_FORWARD", "1", 1);
-  auto r = makeRenderer(w, cam);
-  unsetenv("SSMA_RENDER_FORWARD");
-  ASSERT_TRUE(r);
-  r->render(t, &b);
-  double diff = 0;
-  for (size_t i = 0; i < a.size(); ++i) diff += std::abs(int(a[i]) - int(b[i]));
-  EXPECT_LT(diff / a.size(), 0.5);
-}
-
-// Level of detail and culling keep the triangle count far below the full grid.
-TEST(TerrainRendererTest, LevelOfDetailAndCulling) {
-  const World w = makeWorld(100.0, 0.25, sixTypes(), 3, true);
-  const int full = 2 * (w.nx - 1) * (w.ny - 1);
-  const CameraModel cam = testCamera();
-  MAKE_RENDERER_OR_SKIP(r, w, cam);
-  std::vector<uint8_t> img;
-  r->render(pose({-45, 0, 3.0}, 0.0, 3 * kDeg), &img);
-  const int across = r->lastTriangleCount();
-  EXPECT_GT(across, 100);
-  EXPECT_LT(across, full / 8);
-  r->render(pose({0, 0, 3.0}, 0.0, -80 * kDeg), &img);  // looking up: terrain culled
-  EXPECT_LT(r->lastTriangleCount(), across / 10);
 }
 
 }  // namespace

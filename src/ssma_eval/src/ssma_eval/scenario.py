@@ -4,6 +4,10 @@
 at it, runs ``launch/scenario.launch`` on a ROS master of its own on a free loopback
 port, shows the progress of sim time, and writes ``summary.json`` when the simulator
 ends the run (its ``stop_after``).
+
+The run's folder and environment are in :mod:`ssma_eval.run_env` (its names stay
+importable from here), the progress display in :mod:`ssma_eval.scenario_progress`, the
+record of the finished run in :mod:`ssma_eval.scenario_record`.
 """
 
 from __future__ import annotations
@@ -12,25 +16,18 @@ import argparse
 import dataclasses
 import datetime
 import json
-import os
 import pathlib
 import signal
-import socket
-import subprocess
 import sys
 import threading
-import time
 from xml.etree import ElementTree
 
-from ssma_eval.bag_hash import BagHashError, bag_counts, combined_hash, hash_bag, lost_messages
-from ssma_eval.bag_summary import (
-    SummaryError,
-    read_stats,
-    recover_active_bag,
-    summarize_bag,
-)
+from ssma_eval.bag_summary import SummaryError, read_stats
 from ssma_eval.launch_runner import LaunchRunner
 from ssma_eval.paths import repo_root
+from ssma_eval.run_env import free_port, git_state, make_run_dir, point_latest, ros_environment
+from ssma_eval.scenario_progress import ClockWatcher, Progress
+from ssma_eval.scenario_record import collection_record, summarize_run
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,49 +63,6 @@ class ScenarioConfig:
 
 
 QUICK_DURATION = 60.0  # s of sim time of --quick
-
-
-def make_run_dir(results: pathlib.Path, seed: int, now: datetime.datetime) -> pathlib.Path:
-    """A new ``<YYYYmmdd-HHMMSS>-seed<N>`` folder in ``results`` (suffixed if taken)."""
-    results.mkdir(parents=True, exist_ok=True)
-    base = f"{now:%Y%m%d-%H%M%S}-seed{seed}"
-    for n in range(1, 1000):
-        run_dir = results / (base if n == 1 else f"{base}-{n}")
-        try:
-            run_dir.mkdir()
-        except FileExistsError:
-            continue
-        return run_dir
-    raise RuntimeError(f"too many runs named {base} in {results}")
-
-
-def point_latest(results: pathlib.Path, run_dir: pathlib.Path) -> pathlib.Path:
-    """Point ``results/latest`` at ``run_dir`` with a relative link, replaced atomically."""
-    latest = results / "latest"
-    tmp = results / f".latest-{os.getpid()}"
-    tmp.unlink(missing_ok=True)
-    tmp.symlink_to(os.path.relpath(run_dir, results))
-    os.replace(tmp, latest)
-    return latest
-
-
-def free_port() -> int:
-    """A TCP port free on the loopback interface now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def ros_environment(port: int, run_dir: pathlib.Path) -> dict[str, str]:
-    """The environment of a run: its own master on loopback, its logs in the run."""
-    env = dict(os.environ)
-    env.update(
-        ROS_MASTER_URI=f"http://127.0.0.1:{port}",
-        ROS_IP="127.0.0.1",
-        ROS_HOSTNAME="127.0.0.1",
-        ROS_LOG_DIR=str(run_dir / "logs"),
-    )
-    return env
 
 
 def launch_arguments(launch_file: pathlib.Path) -> set[str]:
@@ -148,155 +102,6 @@ def launch_command(
 def _interrupt(signum, frame) -> None:
     """SIGTERM ends a scenario the way Ctrl-C does: the run is stopped, not orphaned."""
     raise KeyboardInterrupt
-
-
-class ClockWatcher:
-    """Latest /clock of the run, read by an anonymous rospy node in this process."""
-
-    def __init__(self, env: dict[str, str]):
-        self._env = env
-        self._lock = threading.Lock()
-        self._sim_time = 0.0
-        self._started = False
-
-    @property
-    def sim_time(self) -> float:
-        with self._lock:
-            return self._sim_time
-
-    def try_start(self) -> bool:
-        """Starts the node once the run's master answers; False while it does not."""
-        if self._started:
-            return True
-        import rosgraph
-        import rospy
-        from rosgraph_msgs.msg import Clock
-
-        for key in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOSTNAME"):
-            os.environ[key] = self._env[key]
-        try:
-            rosgraph.Master("/ssma_scenario", master_uri=self._env["ROS_MASTER_URI"]).getPid()
-        except OSError:
-            return False
-        rospy.init_node("ssma_scenario", anonymous=True, disable_signals=True, disable_rosout=True)
-        rospy.Subscriber("/clock", Clock, self._on_clock, queue_size=1)
-        self._started = True
-        return True
-
-    def _on_clock(self, msg) -> None:
-        with self._lock:
-            self._sim_time = msg.clock.to_sec()
-
-    def stop(self) -> None:
-        if self._started:
-            import rospy
-
-            rospy.signal_shutdown("scenario finished")
-
-
-class Progress:
-    """Sim time against the duration: a tqdm bar on a terminal, a line each 10% else."""
-
-    def __init__(self, duration: float):
-        self._duration = duration
-        self._wall_start = time.monotonic()
-        self._next_line = 0.1
-        self._bar = None
-        if sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self._bar = tqdm(
-                total=duration,
-                unit="sim s",
-                bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s{postfix}",
-            )
-
-    def update(self, sim_time: float) -> None:
-        done = min(sim_time, self._duration)
-        wall = time.monotonic() - self._wall_start
-        if self._bar is not None:
-            self._bar.n = done
-            self._bar.set_postfix_str(f"{sim_time / wall:.2f}x real time" if wall > 0 else "")
-        elif done >= self._next_line * self._duration:
-            print(
-                f"ssma collect: {done:.0f}/{self._duration:.0f} s of sim time",
-                file=sys.stderr,
-            )
-            while self._next_line * self._duration <= done:
-                self._next_line += 0.1
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-
-
-def git_state(root: pathlib.Path) -> dict:
-    """The commit the run was made from, and whether tracked files differed from it."""
-
-    def git(*args: str) -> str | None:
-        try:
-            out = subprocess.run(
-                ["git", "-C", str(root), *args],
-                capture_output=True,
-                text=True,
-                timeout=20,
-                check=True,
-            )
-        except (OSError, subprocess.SubprocessError):
-            return None
-        return out.stdout.strip()
-
-    commit = git("rev-parse", "HEAD")
-    status = git("status", "--porcelain", "--untracked-files=no") if commit else None
-    return {"git_commit": commit, "git_dirty": None if status is None else bool(status)}
-
-
-#: rosbag builds message classes from the bag's definitions with genpy, whose generated
-#: code shares module state: two threads reading bags at once can break it ("name
-#: '_get_struct_4f' is not defined", seen with parallel collection runs).
-_BAG_READ_LOCK = threading.Lock()
-
-
-def summarize_run(root: pathlib.Path, run_dir: pathlib.Path) -> tuple[dict | None, str | None]:
-    """The bag summary of a finished run, or None and why not (one bag at a time per process)."""
-    with _BAG_READ_LOCK:
-        return _summarize_run(root, run_dir)
-
-
-def _summarize_run(root: pathlib.Path, run_dir: pathlib.Path) -> tuple[dict | None, str | None]:
-    bag = run_dir / "collect.bag"
-    active = run_dir / "collect.bag.active"
-    stats = run_dir / "sim_stats.json"
-    try:
-        if not bag.exists() and active.exists():
-            recover_active_bag(active)
-        summary = summarize_bag(bag, root / "config" / "vehicle.yaml", stats if stats.is_file() else None)
-    except SummaryError as error:
-        return None, str(error)
-    return summary["sim"], None
-
-
-def collection_record(run_dir: pathlib.Path, sim_stats: dict | None) -> dict:
-    """What the bag holds against what the simulator published: ``lost_messages`` (per
-    topic in ``lost_by_topic``), the bag's content hash (``ssma bag-hash``) and whether the
-    run repeats exactly (the simulator stayed in lockstep with its driver throughout)."""
-    bag = run_dir / "collect.bag"
-    published = (sim_stats or {}).get("published")
-    record = {"lost_messages": None, "lost_by_topic": None, "bag_sha256": None, "reproducible": None}
-    if sim_stats is not None:
-        record["reproducible"] = bool((sim_stats.get("lockstep") or {}).get("reproducible", False))
-    if not bag.is_file():
-        return record
-    with _BAG_READ_LOCK:
-        try:
-            record["bag_sha256"] = combined_hash(hash_bag(bag))
-            if isinstance(published, dict):
-                lost = lost_messages(published, bag_counts(bag))
-                record["lost_by_topic"] = lost
-                record["lost_messages"] = sum(lost.values())
-        except BagHashError as error:
-            record["error"] = str(error)
-    return record
 
 
 def collect_run(
