@@ -28,7 +28,7 @@ add_library(ssma_map_core
 target_include_directories(ssma_map_core PUBLIC include ${OCTOMAP_INCLUDE_DIRS} ${EIGEN3_INCLUDE_DIRS})
 target_link_libraries(ssma_map_core PUBLIC ssma_config ${OCTOMAP_LIBRARIES} yaml-cpp ${OpenCV_LIBS})
 
-add_executable(map_node src/ros/map_node.cpp src/ros/map_ros.cpp src/ros/map_ros_config.cpp)
+add_executable(map_node src/ros/map_node.cpp src/ros/map_ros.cpp src/ros/map_ros_outputs.cpp src/ros/map_ros_config.cpp)
 target_include_directories(map_node PRIVATE src/ros ${catkin_INCLUDE_DIRS})
 target_link_libraries(map_node ssma_map_core ssma_config_ros ${catkin_LIBRARIES})
 add_dependencies(map_node ${catkin_EXPORTED_TARGETS})
