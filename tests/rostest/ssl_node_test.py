@@ -3,15 +3,17 @@
 
 The test writes the extractor, starts ssl_node, then the simulator with the random-goal
 driver (launch/collect.launch: seed 8, 1x real time, no lockstep, DRIVE s of sim time, no bag; the sim
-writes the world's ground truth into a temporary folder). Checks: predictions for the camera
-images in the BEV frame and size; malformed estimates counted; ~pause stops the steps and
-~resume restarts them; autosave; ~save writes a checkpoint that seg_train.load_segmenter
-reads; ~load restores one; and the issue's check: after the drive, the saved head's mean
-recall over the drive's BEV views (every third), against the world's ground truth (full
-masks), beats chance by a clear margin. Scored are the classes the head got labels for (at
-least 1 % of the replay buffer's labeled pixels) that hold at least 5 % of the views' pixels:
-a class first met at the end of the drive, whose frames are still waiting for the vehicle
-to leave them, cannot have been learned yet (it is logged, with all the figures).
+writes the world's ground truth into a temporary folder). Checks: the training thread runs at
+nice +TRAIN_NICE (skipped when the node's nice is above 19 - TRAIN_NICE: the kernel clamps it
+at 19); predictions for the camera images in the BEV frame and size; malformed estimates
+counted; ~pause stops the steps and ~resume restarts them; autosave; ~save writes a
+checkpoint that seg_train.load_segmenter reads; ~load restores one; and the issue's check:
+after the drive, the saved head's mean recall over the drive's BEV views (every third),
+against the world's ground truth (full masks), beats chance by a clear margin. Scored are the
+classes the head got labels for (at least 1 % of the replay buffer's labeled pixels) that
+hold at least 5 % of the views' pixels: a class first met at the end of the drive, whose
+frames are still waiting for the vehicle to leave them, cannot have been learned yet (it is
+logged, with all the figures).
 
 Label source: the /mobility/proprio estimates are published by this test from the
 simulator's ground truth (the class under the footprint at the middle of each 1 s window,
@@ -29,7 +31,6 @@ the whole head (``ssl/retrain: head``), not only the classifier (the default, ov
 extractor's head).
 """
 
-import ctypes
 import pathlib
 import shutil
 import signal
@@ -46,14 +47,17 @@ import rospy
 import rostest
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
+from fault_helpers import node_pid
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Image
+from ssl_helpers import mean_recall, predict, start, thread_nices, wall_wait
 from std_srvs.srv import Trigger
 
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE, GroundTruthMap, full_mask
 from ssma_learning.label_projection import PoseHistory
 from ssma_learning.ros.footprint import footprint_class
+from ssma_learning.ros.nodes.ssl_training import TRAIN_NICE
 from ssma_learning.ros.poses import yaw_of
 from ssma_learning.seg_train import confusion, load_segmenter, metrics_of, save_segmenter
 from ssma_learning.segmentation import MobileNetSegmenter, SegmentationConfig
@@ -67,39 +71,7 @@ SEED, DRIVE, RTF = 8, 70.0, 1.0
 BEV = BevConfig()  # 128 x 128 cells of 5 cm: the default grid
 NODE = "/ssl"
 DIAG = "ssma_learning: ssl_node"
-MIN_SHARE = 0.05  #: classes with less of the ground-truth pixels are not scored (too few to mean much)
 TRAINED_SHARE = 0.01  #: nor classes with less of the labeled pixels in the replay buffer
-PR_SET_PDEATHSIG = 1
-_LIBC = ctypes.CDLL("libc.so.6", use_errno=True)
-
-
-def wall_wait(pred, timeout, step=0.1):
-    """Waits for ``pred()`` in wall time (sim time stops with the simulator)."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and not rospy.is_shutdown():
-        if pred():
-            return True
-        time.sleep(step)
-    return bool(pred())
-
-
-def start(cmd, **kwargs):
-    """Popen of ``cmd`` that ends (SIGTERM) with this test process, even when rostest kills it."""
-    return subprocess.Popen(cmd, preexec_fn=lambda: _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGTERM), **kwargs)
-
-
-def mean_recall(cm, classes):
-    """Mean recall (%) over those of ``classes`` holding at least MIN_SHARE of the ground-truth
-    pixels; those classes and their recalls."""
-    rows = cm.sum(1)
-    major = [k for k in classes if rows[k] >= MIN_SHARE * rows.sum()]
-    recalls = [100.0 * cm[k, k] / rows[k] for k in major]
-    return (float(np.mean(recalls)) if recalls else 0.0), major, recalls
-
-
-def predict(model, bev):
-    """The class the node publishes: argmax of the mean of the BEV's and its mirror's softmax."""
-    return model.predict_proba(bev, mirror=True).argmax(-1).astype(np.uint8)
 
 
 class SslNodeTest(unittest.TestCase):
@@ -239,6 +211,16 @@ class SslNodeTest(unittest.TestCase):
         return np.frombuffer(msg.data, dtype).reshape(shape)
 
     # ---- checks ------------------------------------------------------------------------------
+
+    def test_0_training_thread_runs_at_a_lower_priority(self):
+        """ssl_node's training thread runs at nice +TRAIN_NICE relative to the node's process."""
+        self.assertTrue(wall_wait(lambda: node_pid(NODE), 10.0), f"no PID for {NODE}")
+        pid = node_pid(NODE)
+        base = thread_nices(pid)[0]
+        if base + TRAIN_NICE > 19:  # the kernel clamps a thread's nice at 19: nothing to tell apart
+            self.skipTest(f"ssl_node runs at nice {base}: nice {base} + {TRAIN_NICE} is clamped to 19")
+        ok = wall_wait(lambda: base + TRAIN_NICE in thread_nices(pid)[1], 5.0)
+        self.assertTrue(ok, f"nice of the node {base}, of its threads {thread_nices(pid)[1]}")
 
     def test_1_predictions_at_the_camera_rate_in_the_bev_frame(self):
         self.wait_diag(lambda v: int(v.get("published", 0)) >= 20, 60.0)

@@ -16,13 +16,15 @@ The bag is written on the stamps' time line (the recording's receive times trail
 by up to ~2 s under load; see stamp_order): each transform at its stamp, each estimate just
 after the inputs and transforms of its stamp, so that ``rosbag play --clock`` delivers every
 estimate after the transform map_node looks up for it, as a live system without latency would.
+
+The run's messages in stamp order and its transforms are read by :mod:`ssma_eval.estimates_input`
+(``stamp_order`` is importable from here too).
 """
 
 from __future__ import annotations
 
 import bisect
 import dataclasses
-import heapq
 import math
 import pathlib
 import sys
@@ -31,6 +33,7 @@ import warnings
 
 import numpy as np
 
+from ssma_eval.estimates_input import _TfTrack, stamp_order
 from ssma_learning.ros.messages import bev_geometry, mobility_estimate_msg, probs_image_msg, window_middle
 from ssma_learning.vehicle import VEHICLE
 
@@ -103,50 +106,6 @@ def bev_probabilities(model, bevs: np.ndarray, valid: np.ndarray) -> np.ndarray:
 # ---- the replay of one bag -----------------------------------------------------------------
 
 
-class _TfTrack:
-    """The bag's transforms, for the estimates' poses and the driven path."""
-
-    def __init__(self):
-        import rospy
-        import tf2_py
-
-        self.buffer = tf2_py.BufferCore(rospy.Duration(60.0))
-
-    def add(self, msg, static: bool) -> None:
-        for tf in msg.transforms:
-            if static:
-                self.buffer.set_transform_static(tf, "bag")
-            else:
-                self.buffer.set_transform(tf, "bag")
-
-    def pose_at(self, target: str, source: str, stamp: float, out) -> None:
-        """proprio_node._pose_at: the pose at ``stamp``, else the newest, else identity."""
-        import rospy
-        import tf2_py
-
-        try:
-            tf = self.buffer.lookup_transform_core(target, source, rospy.Time.from_sec(stamp))
-        except (tf2_py.LookupException, tf2_py.ExtrapolationException, tf2_py.ConnectivityException):
-            try:
-                tf = self.buffer.lookup_transform_core(target, source, rospy.Time(0))
-            except tf2_py.TransformException:
-                out.orientation.w = 1.0
-                return
-        t = tf.transform
-        out.position.x, out.position.y, out.position.z = t.translation.x, t.translation.y, t.translation.z
-        out.orientation = t.rotation
-
-    def xy(self, target: str, source: str, stamp: float) -> tuple[float, float] | None:
-        import rospy
-        import tf2_py
-
-        try:
-            t = self.buffer.lookup_transform_core(target, source, rospy.Time.from_sec(stamp)).transform.translation
-        except tf2_py.TransformException:
-            return None
-        return t.x, t.y
-
-
 @dataclasses.dataclass
 class EstimatesResult:
     bag: pathlib.Path
@@ -156,46 +115,6 @@ class EstimatesResult:
     geometry: dict  #: map_node visual/ parameters per visual map ("cnn", "combined")
     path_xy: np.ndarray  #: (N, 2) base_link in the map frame at path_rate
     wall_s: float
-
-
-def stamp_order(messages, max_lag: float, late: dict):
-    """(stamp, topic, msg, bag time, header) of bag messages in header-stamp order.
-
-    A recording's receive times (its bag times) trail the stamps by a varying lag (up to
-    ~2 s on a loaded machine), so in bag order a camera frame can come before the transforms
-    of its stamp. Messages wait in a heap until the bag time is ``max_lag`` past their stamp;
-    one later than that, older than what its topic already gave, is dropped and counted in
-    ``late[topic]`` (the estimator would take an older sample for a restarted stream).
-    """
-    heap, seq, released = [], 0, {}
-    for topic, msg, t, header in messages:
-        stamp = _stamp(topic, msg, t)
-        heapq.heappush(heap, (stamp, seq, topic, msg, t, header))
-        seq += 1
-        now = t.to_sec()
-        while heap and heap[0][0] <= now - max_lag:
-            yield from _release(heapq.heappop(heap), released, late)
-    while heap:
-        yield from _release(heapq.heappop(heap), released, late)
-
-
-def _stamp(topic, msg, t) -> float:
-    if hasattr(msg, "header"):
-        return msg.header.stamp.to_sec()
-    if topic == "/tf_static":
-        return -math.inf  # first: every lookup needs it
-    if getattr(msg, "transforms", None):
-        return msg.transforms[0].header.stamp.to_sec()
-    return t.to_sec()
-
-
-def _release(item, released: dict, late: dict):
-    stamp, _, topic, msg, t, header = item
-    if stamp < released.get(topic, -math.inf):
-        late[topic] = late.get(topic, 0) + 1
-        return
-    released[topic] = stamp
-    yield stamp, topic, msg, t, header
 
 
 class _Writer:

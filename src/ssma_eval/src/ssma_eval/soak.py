@@ -22,6 +22,9 @@ of the largest evidence updates; the 2-hour run of session 11 had RSS less octre
 over the first 31 minutes, then 152-161 MB.) The table gives the area and the tree's memory
 beside it. Each sample also records every node's CPU seconds (``cpu_s``, utime + stime), and
 each printed line the CPU share of every node since the previous sample.
+
+The verdict (the nodes and topics watched, ``SoakConfig``, ``evaluate``, ``table``) is in
+:mod:`ssma_eval.soak_verdict`; its names are importable from here too.
 """
 
 from __future__ import annotations
@@ -39,44 +42,10 @@ import time
 from ssma_eval.launch_runner import LaunchRunner
 from ssma_eval.paths import repo_root
 from ssma_eval.scenario import free_port, ros_environment
+from ssma_eval.soak_verdict import MAP_KEYS, MAP_NODE, NODES, TOPICS, SoakConfig, cpu_shares, evaluate, table
 
-#: Nodes watched, by their ROS names in launch/soak.launch.
-NODES = ("/sim", "/driver", "/proprio", "/ssl", "/map")
 #: Rates printed with each sample (all of TOPICS go to soak.json's samples).
 RATES_PRINTED = ("/camera/image_raw", "/mobility/proprio", "/mobility/visual_probs")
-#: The node whose RSS is judged net of the map it holds, and its /diagnostics keys.
-MAP_NODE = "/map"
-MAP_KEYS = {"tree memory MB": "tree_mb", "explored area m2": "explored_m2"}
-#: Topic -> nominal rate in Hz of sim time (config/sensors.yaml, proprio_node's ~rate, one
-#: prediction per camera frame from ssl_node).
-TOPICS = {
-    "/imu/data": 100.0,
-    "/vehicle/state": 50.0,
-    "/ground_truth/odom": 50.0,
-    "/camera/image_raw": 10.0,
-    "/mobility/proprio": 10.0,
-    "/mobility/visual_probs": 10.0,
-}
-
-
-@dataclasses.dataclass(frozen=True)
-class SoakConfig:
-    hours: float = 2.0  #: of sim time
-    real_time_factor: float = 1.0  #: of the simulator; the learning nodes must keep up with it (at 2x on 2 cores they do not)
-    seed: int = 7
-    sample: float = 60.0  #: s of sim time between samples
-    window: float = 300.0  #: s of sim time a rate is measured over
-    settle: float = 600.0  #: s of sim time after which RSS growth is measured
-    save_every: float = 600.0  #: s of sim time between map saves and load checks
-    max_growth: float = 0.10
-    rate_tolerance: float = 0.05
-
-    def __post_init__(self) -> None:
-        for name in ("hours", "real_time_factor", "sample", "window", "save_every"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"--{name.replace('_', '-')} must be > 0")
-        if self.hours * 3600.0 <= self.settle + self.window:
-            raise ValueError(f"--hours must leave more than --settle + --window ({self.settle + self.window:g} s) of sim time")
 
 
 def rss_kb(pid: int) -> int | None:
@@ -97,105 +66,6 @@ def cpu_seconds(pid: int) -> float | None:
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return None
-
-
-def _net_rss(sample: dict | None, name: str) -> float | None:
-    """RSS in kB of a node at a sample; for map_node, less its octree's memory."""
-    entry = (sample or {}).get("nodes", {}).get(name)
-    rss = float(entry[1]) if entry and entry[1] else None
-    if rss is None or name != MAP_NODE:
-        return rss
-    tree_mb = (sample or {}).get("map", {}).get("tree_mb")
-    return None if tree_mb is None else rss - tree_mb * 1e6 / 1024
-
-
-def _growth(settled: dict | None, middle: dict | None, last: dict | None, name: str) -> float | None:
-    """RSS growth from ``settled`` to ``last``; for map_node, of its RSS less the octree from
-    ``middle`` (half the run) to ``last``."""
-    start = middle if name == MAP_NODE else settled
-    r1, r2 = _net_rss(start, name), _net_rss(last, name)
-    if not r1 or r2 is None:
-        return None
-    return (r2 - r1) / r1
-
-
-def cpu_shares(samples: list[dict]) -> str:
-    """Each node's CPU share (% of one core per s of wall time) between the last two samples."""
-    if len(samples) < 2:
-        return "-"
-    (a, b), parts = samples[-2:], []
-    dt = b.get("wall") and a.get("wall") and b["wall"] - a["wall"]
-    for name, c1 in b.get("cpu_s", {}).items():
-        c0 = a.get("cpu_s", {}).get(name)
-        if dt and c0 is not None and c1 is not None and c1 >= c0:
-            parts.append(f"{name} {100 * (c1 - c0) / dt:.0f} %")
-    return ", ".join(parts) or "-"
-
-
-def evaluate(samples: list[dict], rates: dict[str, float], saves: list[dict], config: SoakConfig) -> dict:
-    """The verdict from the samples (time, {node: (pid, rss_kb)}, map: {tree_mb, explored_m2}),
-    the final rates and saves."""
-    nodes = {}
-    settled = next((s for s in samples if s["t"] >= config.settle), None)
-    last = samples[-1] if samples else None
-    middle = next((s for s in samples if s["t"] >= last["t"] / 2), None) if last else None
-    for name in NODES:
-        pids = {s["nodes"][name][0] for s in samples if s["nodes"].get(name)}
-        start = settled["nodes"].get(name) if settled else None
-        end = last["nodes"].get(name) if last else None
-        growth = _growth(settled, middle, last, name)
-        nodes[name] = {
-            "rss_mb_settled": None if not start or not start[1] else round(start[1] / 1024, 1),
-            "rss_mb_end": None if not end or not end[1] else round(end[1] / 1024, 1),
-            "growth": None if growth is None else round(growth, 4),
-            "restarts": max(0, len(pids) - 1),
-            "ok": growth is not None and growth < config.max_growth and len(pids) == 1,
-        }
-        if name == MAP_NODE:
-            for key in MAP_KEYS.values():
-                nodes[name][f"{key}_settled"] = (settled or {}).get("map", {}).get(key)
-                nodes[name][f"{key}_end"] = (last or {}).get("map", {}).get(key)
-    topics = {}
-    for topic, nominal in TOPICS.items():
-        rate = rates.get(topic)
-        topics[topic] = {
-            "nominal_hz": nominal,
-            "hz": None if rate is None else round(rate, 2),
-            "ok": rate is not None and abs(rate - nominal) <= config.rate_tolerance * nominal,
-        }
-    ok_saves = sum(1 for s in saves if s["ok"])
-    return {
-        "nodes": nodes,
-        "topics": topics,
-        "saves": {"done": len(saves), "loadable": ok_saves, "ok": len(saves) > 0 and ok_saves == len(saves)},
-        "ok": all(n["ok"] for n in nodes.values()) and all(t["ok"] for t in topics.values()) and ok_saves == len(saves) > 0,
-    }
-
-
-def table(verdict: dict, sim_s: float, wall_s: float) -> str:
-    lines = [
-        f"soak: {sim_s / 3600:.2f} h of sim time in {wall_s / 3600:.2f} h of wall time",
-        "| node | RSS MB at settle | RSS MB at end | growth | restarts | ok |",
-        "| --- | ---: | ---: | ---: | ---: | --- |",
-    ]
-    for name, n in verdict["nodes"].items():
-        growth = "—" if n["growth"] is None else f"{100 * n['growth']:+.1f} %"
-        lines.append(f"| {name} | {n['rss_mb_settled']} | {n['rss_mb_end']} | {growth} | {n['restarts']} | {'yes' if n['ok'] else 'NO'} |")
-    m = verdict["nodes"].get(MAP_NODE, {})
-    if m.get("tree_mb_end") is not None:
-        lines += [
-            "",
-            f"{MAP_NODE}'s growth is that of its RSS less its octree from half the run to the end: "
-            f"explored area {m.get('explored_m2_settled')} -> {m.get('explored_m2_end')} m2, "
-            f"the octree {m.get('tree_mb_settled')} -> {m['tree_mb_end']} MB",
-        ]
-    lines += ["", "| topic | nominal Hz | Hz over the last window | ok |", "| --- | ---: | ---: | --- |"]
-    for topic, t in verdict["topics"].items():
-        lines.append(f"| {topic} | {t['nominal_hz']:g} | {t['hz']} | {'yes' if t['ok'] else 'NO'} |")
-    s = verdict["saves"]
-    lines += ["", f"saves: {s['loadable']} of {s['done']} map saves and checkpoint checks loadable"]
-    lines.append(f"soak: {'PASSED' if verdict['ok'] else 'FAILED'}")
-    return "\n".join(lines)
 
 
 class _Monitor:

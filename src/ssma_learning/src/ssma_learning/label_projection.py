@@ -46,6 +46,9 @@ Choices (the paper leaves them open):
   vehicle that turns away never reaches the view), or when more than ``max_pending``
   frames wait (the oldest goes). Retired frames with labels go to the training buffer;
   cells outside the camera's view (``valid`` false) are IGNORE there too.
+
+The geometry (rotations, footprints, camera rays) is in :mod:`ssma_learning.label_geometry`,
+the pose history in :mod:`ssma_learning.pose_history`; their names are importable from here too.
 """
 
 from __future__ import annotations
@@ -59,7 +62,35 @@ import numpy as np
 
 from ssma_learning.bev import BevConfig
 from ssma_learning.bev_labels import IGNORE
+from ssma_learning.label_geometry import (
+    FrameRays,
+    euler_of,
+    footprint_cells,
+    footprint_cells_seen,
+    footprint_points,
+    quaternion_matrix,
+    rotations,
+    to_frame,
+)
+from ssma_learning.pose_history import PoseHistory
 from ssma_learning.vehicle import VEHICLE
+
+__all__ = [
+    "FrameLabeler",
+    "FrameRays",
+    "LabeledFrame",
+    "PendingFrame",
+    "PoseHistory",
+    "ProjectionConfig",
+    "euler_of",
+    "footprint_cells",
+    "footprint_cells_seen",
+    "footprint_points",
+    "mask_from_votes",
+    "quaternion_matrix",
+    "rotations",
+    "to_frame",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,282 +117,6 @@ class ProjectionConfig:
             raise ValueError(f"min_confidence must be in [0, 1), not {self.min_confidence}")
         if self.max_delay <= 0 or self.max_pending < 1 or self.num_classes < 2:
             raise ValueError("max_delay must be > 0, max_pending >= 1, num_classes >= 2")
-
-
-def euler_of(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) of a unit quaternion (REP 103: R = Rz(yaw) Ry(pitch) Rx(roll))."""
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    return roll, pitch, math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
-def quaternion_matrix(x: float, y: float, z: float, w: float) -> np.ndarray:
-    """3x3 rotation of a unit quaternion."""
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def rotations(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """(k, 3, 3) rotations Rz(yaw) Ry(pitch) Rx(roll) of (k,) angles."""
-    cr, sr, cp, sp, cy, sy = (f(np.asarray(a, float)) for a in (roll, pitch, yaw) for f in (np.cos, np.sin))
-    return np.stack(
-        [
-            np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-            np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-            np.stack([-sp, cp * sr, cp * cr], -1),
-        ],
-        -2,
-    )
-
-
-class PoseHistory:
-    """Poses (t, x, y, yaw, and z, roll, pitch: 0 from a planar source) of the last ``horizon`` s
-    (at most ``capacity`` of them), yaw unwrapped.
-
-    Poses must come in time order; one older than the newest by more than ``tolerance``
-    means the source restarted (a looped bag, a reset sim), and one farther from the newest
-    than ``max_speed`` allows means the vehicle was moved (the simulator's driver teleports
-    it to a new start), and one more than ``max_gap`` s after the newest means the poses
-    stopped for a while (a recorder under load drops odometry for seconds; the vehicle
-    drove on meanwhile): all empty the history, so that no path is interpolated across.
-    """
-
-    def __init__(
-        self,
-        horizon: float = 60.0,
-        capacity: int = 20000,
-        tolerance: float = 1e-6,
-        max_speed: float = 10.0,
-        max_gap: float = 0.5,
-    ):
-        if horizon <= 0 or capacity < 2 or max_speed <= 0 or max_gap <= 0:
-            raise ValueError("horizon, max_speed and max_gap must be > 0, capacity >= 2")
-        self.horizon, self.capacity, self.tolerance = float(horizon), int(capacity), float(tolerance)
-        self.max_speed, self.max_gap = float(max_speed), float(max_gap)
-        self._data = np.empty((2 * self.capacity, 7))  # rows [lo, hi) are live: contiguous slices, no copies
-        self._lo = self._hi = 0
-        self.resets = 0  #: times the history was emptied (time went back, a teleport, a gap)
-        self.gaps = 0  #: of which for a gap longer than max_gap
-
-    def __len__(self) -> int:
-        return self._hi - self._lo
-
-    @property
-    def t_first(self) -> float | None:
-        return float(self._data[self._lo, 0]) if len(self) else None
-
-    @property
-    def t_last(self) -> float | None:
-        return float(self._data[self._hi - 1, 0]) if len(self) else None
-
-    def clear(self) -> None:
-        self._lo = self._hi = 0
-
-    def add(
-        self, t: float, x: float, y: float, yaw: float, z: float = 0.0, roll: float = 0.0, pitch: float = 0.0
-    ) -> bool:
-        """Appends a pose; False (ignored) for a non-finite one or a repeated stamp."""
-        if not all(math.isfinite(v) for v in (t, x, y, yaw, z, roll, pitch)):
-            return False
-        if len(self):
-            last = self._data[self._hi - 1]
-            if t <= last[0] and t >= last[0] - self.tolerance:
-                return False
-            gap = bool(t - last[0] > self.max_gap)
-            if t < last[0] or gap or math.hypot(x - last[1], y - last[2]) > self.max_speed * (t - last[0]) + 1e-3:
-                self.clear()
-                self.resets += 1
-                self.gaps += int(gap)
-            else:  # keep yaw continuous so that interpolation never goes the long way round
-                yaw = last[3] + math.remainder(yaw - last[3], 2 * math.pi)
-        if self._hi == len(self._data):
-            n = len(self)
-            self._data[:n] = self._data[self._lo : self._hi]
-            self._lo, self._hi = 0, n
-        self._data[self._hi] = (t, x, y, yaw, z, roll, pitch)
-        self._hi += 1
-        t_old = t - self.horizon
-        while len(self) > 2 and (self._data[self._lo + 1, 0] <= t_old or len(self) > self.capacity):
-            self._lo += 1
-        return True
-
-    def _live(self) -> np.ndarray:
-        return self._data[self._lo : self._hi]
-
-    def at(self, t: float, full: bool = False) -> tuple[float, ...] | None:
-        """Pose (x, y, yaw) at ``t`` by linear interpolation, with ``full`` (x, y, yaw, z, roll,
-        pitch); None outside the history."""
-        d = self._live()
-        if len(d) == 0 or t < d[0, 0] or t > d[-1, 0]:
-            return None
-        cols = range(1, 7 if full else 4)
-        if len(d) == 1:
-            return tuple(float(d[0, k]) for k in cols)
-        return tuple(float(np.interp(t, d[:, 0], d[:, k])) for k in cols)
-
-    def between(self, t0: float, t1: float, step: float) -> np.ndarray:
-        """(k, 6) poses (x, y, yaw, z, roll, pitch) from ``t0`` to ``t1`` (clipped to the history),
-        consecutive ones at most ``step`` m (and ``step`` rad of yaw) apart; empty when the
-        interval misses the history."""
-        d = self._live()
-        if len(d) == 0:
-            return np.zeros((0, 6))
-        t0, t1 = max(t0, d[0, 0]), min(t1, d[-1, 0])
-        if t1 < t0:
-            return np.zeros((0, 6))
-        inner = d[(d[:, 0] > t0) & (d[:, 0] < t1), 0]
-        knots = np.concatenate([[t0], inner, [t1]]) if t1 > t0 else np.array([t0])
-        pts = np.stack([np.interp(knots, d[:, 0], d[:, k]) for k in range(1, 7)], axis=1)
-        if len(pts) < 2:
-            return pts
-        seg = np.maximum(np.hypot(*np.diff(pts[:, :2], axis=0).T), np.abs(np.diff(pts[:, 2])))
-        n = np.maximum(1, np.ceil(seg / step).astype(int))  # sub-steps per segment
-        frac = np.concatenate([np.arange(k) / k for k in n])
-        start = np.repeat(np.arange(len(seg)), n)
-        dense = pts[start] + frac[:, None] * (pts[start + 1] - pts[start])
-        return np.vstack([dense, pts[-1:]])
-
-
-def to_frame(frame_pose: tuple[float, float, float], poses: np.ndarray) -> np.ndarray:
-    """(k, 3) map poses expressed in the base_link of ``frame_pose`` (x, y, yaw)."""
-    fx, fy, fyaw = frame_pose
-    c, s = math.cos(fyaw), math.sin(fyaw)
-    dx, dy = poses[:, 0] - fx, poses[:, 1] - fy
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, poses[:, 2] - fyaw], axis=1)
-
-
-def footprint_cells(
-    bev: BevConfig, local_poses: np.ndarray, length: float, width: float
-) -> tuple[tuple[slice, slice], np.ndarray] | None:
-    """Cells whose centre lies under the footprint (``length`` x ``width``, centred on base_link)
-    at any of ``local_poses`` (k, 3, in the frame's base_link): (rows, cols) slices of the
-    bounding box and a bool mask over it, or None when no cell is covered."""
-    if len(local_poses) == 0:
-        return None
-    a, b = 0.5 * length, 0.5 * width
-    reach = math.hypot(a, b)
-    xs, ys = local_poses[:, 0], local_poses[:, 1]
-    r_lo, c_lo = bev.cell_of(xs.max() + reach, ys.max() + reach)
-    r_hi, c_hi = bev.cell_of(xs.min() - reach, ys.min() - reach)
-    r0, c0 = max(0, int(math.floor(r_lo))), max(0, int(math.floor(c_lo)))
-    r1, c1 = min(bev.rows, int(math.ceil(r_hi)) + 1), min(bev.cols, int(math.ceil(c_hi)) + 1)
-    if r0 >= r1 or c0 >= c1:
-        return None
-    cx = bev.x_max - (np.arange(r0, r1) + 0.5) * bev.resolution
-    cy = bev.y_max - (np.arange(c0, c1) + 0.5) * bev.resolution
-    # Only the poses whose footprint can reach the box: a long window mostly lies off the grid.
-    near = (xs + reach >= cx[-1]) & (xs - reach <= cx[0]) & (ys + reach >= cy[-1]) & (ys - reach <= cy[0])
-    p = local_poses[near]
-    if len(p) == 0:
-        return None
-    ddx = cx[None, :, None] - p[:, 0, None, None]  # (k, R, 1)
-    ddy = cy[None, None, :] - p[:, 1, None, None]  # (k, 1, C)
-    c, s = np.cos(p[:, 2])[:, None, None], np.sin(p[:, 2])[:, None, None]
-    inside = (np.abs(c * ddx + s * ddy) <= a) & (np.abs(-s * ddx + c * ddy) <= b)
-    covered = inside.any(axis=0)
-    if not covered.any():
-        return None
-    return (slice(r0, r1), slice(c0, c1)), covered
-
-
-@dataclasses.dataclass(frozen=True)
-class FrameRays:
-    """Where a frame's BEV cells look: the camera's origin in the map and, per cell, the ray's
-    direction through the cell's flat point (``ground_z`` in the frame's base_link)."""
-
-    origin: np.ndarray  #: (3,) map
-    directions: np.ndarray  #: (rows, cols, 3) map
-    base: np.ndarray  #: 4x4 pose of the frame's base_link in the map
-    camera: np.ndarray  #: (3,) the camera's origin in base_link
-    ground_z: float
-
-    @classmethod
-    def of(cls, bev: BevConfig, pose: tuple, camera: np.ndarray, ground_z: float) -> FrameRays:
-        """``pose``: (x, y, yaw, z, roll, pitch) of base_link in the map at the frame."""
-        x, y, yaw, z, roll, pitch = pose
-        base = np.eye(4)
-        base[:3, :3] = rotations(np.array([roll]), np.array([pitch]), np.array([yaw]))[0]
-        base[:3, 3] = (x, y, z)
-        camera = np.asarray(camera, float).reshape(3)
-        bx, by = bev.cell_centres()
-        flat = np.stack([bx, by, np.full(bx.shape, float(ground_z))], -1) @ base[:3, :3].T + base[:3, 3]
-        origin = base[:3, :3] @ camera + base[:3, 3]
-        return cls(origin, (flat - origin).astype(np.float32), base, camera, float(ground_z))
-
-
-def footprint_cells_seen(
-    bev: BevConfig, rays: FrameRays, poses: np.ndarray, length: float, width: float
-) -> tuple[tuple[slice, slice], np.ndarray] | None:
-    """Cells of the frame whose camera ray meets the footprint at any of ``poses`` ((k, 6) map
-    poses x, y, yaw, z, roll, pitch): the footprint lies on its pose's ground plane (z =
-    ``rays.ground_z`` in that base_link). Returns (rows, cols) slices of the bounding box and
-    a bool mask over it, or None when no cell sees it."""
-    a, b, g = 0.5 * length, 0.5 * width, rays.ground_z
-    # Cheap first: drop the poses far from the grid in the plane (the camera shifts a footprint
-    # by a fraction of its distance: a footprint 0.3 m below the flat ground shows at 0.76 of it).
-    reach = math.hypot(a, b)
-    base = rays.base
-    dx, dy = poses[:, 0] - base[0, 3], poses[:, 1] - base[1, 3]
-    lx, ly = base[0, 0] * dx + base[1, 0] * dy, base[0, 1] * dx + base[1, 1] * dy
-    poses = poses[(lx > bev.x_min - reach - 2.0) & (lx < 2 * bev.x_max + reach) & (np.abs(ly) < 2 * bev.y_max + reach)]
-    if len(poses) == 0:
-        return None
-    R = rotations(poses[:, 4], poses[:, 5], poses[:, 2])  # (k, 3, 3)
-    p = poses[:, [0, 1, 3]]
-    # The box: the footprints' corners carried along their rays onto the frame's flat ground.
-    corners = np.array([[a, b, g], [a, -b, g], [-a, b, g], [-a, -b, g]])
-    q = p[:, None, :] + corners @ R.transpose(0, 2, 1)  # (k, 4, 3) map
-    qb = (q - rays.base[:3, 3]) @ rays.base[:3, :3]  # in the frame's base_link
-    ob = rays.camera
-    drop = qb[..., 2] - ob[2]
-    seen = np.all(drop < -1e-6, axis=1)  # a footprint level with the camera or above it: no flat cell
-    if not seen.any():
-        return None
-    s = (g - ob[2]) / drop[seen]
-    fx, fy = ob[0] + s * (qb[seen][..., 0] - ob[0]), ob[1] + s * (qb[seen][..., 1] - ob[1])
-    r_lo, c_lo = bev.cell_of(fx.max(axis=1), fy.max(axis=1))
-    r_hi, c_hi = bev.cell_of(fx.min(axis=1), fy.min(axis=1))
-    near = (r_hi >= -1) & (r_lo <= bev.rows) & (c_hi >= -1) & (c_lo <= bev.cols)
-    if not near.any():
-        return None
-    r0, c0 = max(0, int(math.floor(r_lo[near].min()))), max(0, int(math.floor(c_lo[near].min())))
-    r1 = min(bev.rows, int(math.ceil(r_hi[near].max())) + 1)
-    c1 = min(bev.cols, int(math.ceil(c_hi[near].max())) + 1)
-    if r0 >= r1 or c0 >= c1:
-        return None
-    R, p = R[seen][near], p[seen][near]
-    d = rays.directions[r0:r1, c0:c1].reshape(-1, 3)  # (m, 3) float32
-    u, v, n = R[:, :, 0], R[:, :, 1], R[:, :, 2]  # the footprints' axes and normals, (k, 3)
-    oc = rays.origin - (p + g * n)  # camera minus the footprints' centres
-    k = len(R)
-    axes = np.concatenate([u, v, n])  # (3k, 3)
-    proj = axes.astype(np.float32) @ d.T  # (3k, m): the rays' directions along each footprint's axes
-    offset = np.einsum("kc,kc->k", axes, np.concatenate([oc, oc, oc])).astype(np.float32)[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = -offset[2 * k :] / proj[2 * k :]  # the ray meets the footprint's plane at o + s d
-    along = offset[:k] + s * proj[:k]
-    across = offset[k : 2 * k] + s * proj[k : 2 * k]
-    covered = ((s > 0) & (np.abs(along) <= a) & (np.abs(across) <= b)).any(axis=0).reshape(r1 - r0, c1 - c0)
-    if not covered.any():
-        return None
-    return (slice(r0, r1), slice(c0, c1)), covered
-
-
-def footprint_points(
-    pose: tuple[float, float, float], length: float = VEHICLE.length, width: float = VEHICLE.width, step: float = 0.1
-) -> tuple[np.ndarray, np.ndarray]:
-    """Map (x, y) of a grid of points ``step`` apart covering the footprint at ``pose``."""
-    u = np.arange(-0.5 * length + 0.5 * step, 0.5 * length, step)
-    v = np.arange(-0.5 * width + 0.5 * step, 0.5 * width, step)
-    bx, by = np.meshgrid(u, v, indexing="ij")
-    x, y, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    return (x + c * bx - s * by).ravel(), (y + s * bx + c * by).ravel()
 
 
 def mask_from_votes(votes: np.ndarray, min_share: float, valid: np.ndarray | None = None) -> np.ndarray:
