@@ -15,13 +15,14 @@ to the end, no node restarted (same PID throughout), every topic's rate over the
 is within ``--rate-tolerance`` (5 %) of its nominal rate, and every save loaded.
 
 map_node's memory holds the map, which grows while the vehicle explores a new part of the
-world: its growth is judged net of the octree ("tree memory MB" on its /diagnostics, sampled
-with the RSS), from the sample at half the run to the end, so that memory that grows with time
-and not with the map fails it. (Its first hour also fills the heap with the transient buffers
-of the largest evidence updates; the 2-hour run of session 11 had RSS less octree 63 -> 170 MB
-over the first 31 minutes, then 152-161 MB.) The table gives the area and the tree's memory
-beside it. Each sample also records every node's CPU seconds (``cpu_s``, utime + stime), and
-each printed line the CPU share of every node since the previous sample.
+world: its RSS at the end is judged against the line RSS = a + b x explored area ("explored
+area m2" on its /diagnostics, sampled with the RSS) fitted over the samples from --settle to
+half the run, at the end's area: memory that grows with time and not with the map puts the
+RSS above the line. (Net of the octree's own memoryUsage() it still grows with the area:
+15-16 kB per m² explored in the 2-hour run of session 12, docs/experiments.md.) The table
+gives the line, the area and the tree's memory. Each sample also records every node's CPU
+seconds (``cpu_s``, utime + stime), and each printed line the CPU share of every node since
+the previous sample. ``ssma soak --evaluate soak.json`` judges a finished run again.
 
 The verdict (the nodes and topics watched, ``SoakConfig``, ``evaluate``, ``table``) is in
 :mod:`ssma_eval.soak_verdict`; its names are importable from here too.
@@ -309,9 +310,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--window", type=float, default=d.window, help=f"s of sim time of a rate (default {d.window:g})")
     parser.add_argument("--settle", type=float, default=d.settle, help=f"s of sim time before RSS growth counts (default {d.settle:g})")
     parser.add_argument("--save-every", type=float, default=d.save_every, help=f"s of sim time between save checks (default {d.save_every:g})")
+    parser.add_argument(
+        "--evaluate", type=pathlib.Path, metavar="SOAK_JSON", help="judge a finished run's soak.json again and print its table (runs nothing)"
+    )
+
+
+def evaluate_file(path: pathlib.Path) -> int:
+    """The verdict of a finished run's soak.json by the current rules (its config, samples,
+    final rates and saves); prints the table, exit 0 when it passes."""
+    try:
+        report = json.loads(path.read_text())
+        config = SoakConfig(**report["config"])
+        rates = {topic: t["hz"] for topic, t in report["verdict"]["topics"].items() if t["hz"] is not None}
+        samples, saves = report["samples"], report["saves"]
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        print(f"ssma soak: {path}: not a soak.json ({type(error).__name__}: {error})", file=sys.stderr)
+        return 2
+    verdict = evaluate(samples, rates, saves, config)
+    wall = samples[-1].get("wall", 0.0) if samples else 0.0
+    print(table(verdict, report.get("sim_s", 0.0), wall))
+    return 0 if verdict["ok"] else 1
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.evaluate is not None:
+        return evaluate_file(args.evaluate)
     try:
         config = SoakConfig(
             hours=args.hours,

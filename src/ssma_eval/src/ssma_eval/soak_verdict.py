@@ -1,6 +1,6 @@
 """The verdict of the soak test (:mod:`ssma_eval.soak`): the nodes and topics it watches, its
-thresholds (``SoakConfig``), and from the samples each node's RSS growth (map_node's net of its
-octree), restarts, the topics' rates and the saves judged (``evaluate``), the table printed
+thresholds (``SoakConfig``), and from the samples each node's RSS growth (map_node's beyond
+what its explored area explains, ``map_line``), restarts, the topics' rates and the saves judged (``evaluate``), the table printed
 (``table``) and the CPU shares between two samples (``cpu_shares``). Re-exported by
 :mod:`ssma_eval.soak`.
 """
@@ -46,24 +46,49 @@ class SoakConfig:
             raise ValueError(f"--hours must leave more than --settle + --window ({self.settle + self.window:g} s) of sim time")
 
 
-def _net_rss(sample: dict | None, name: str) -> float | None:
-    """RSS in kB of a node at a sample; for map_node, less its octree's memory."""
+def _rss(sample: dict | None, name: str) -> float | None:
+    """RSS in kB of a node at a sample (None where unknown)."""
     entry = (sample or {}).get("nodes", {}).get(name)
-    rss = float(entry[1]) if entry and entry[1] else None
-    if rss is None or name != MAP_NODE:
-        return rss
-    tree_mb = (sample or {}).get("map", {}).get("tree_mb")
-    return None if tree_mb is None else rss - tree_mb * 1e6 / 1024
+    return float(entry[1]) if entry and entry[1] else None
 
 
-def _growth(settled: dict | None, middle: dict | None, last: dict | None, name: str) -> float | None:
-    """RSS growth from ``settled`` to ``last``; for map_node, of its RSS less the octree from
-    ``middle`` (half the run) to ``last``."""
-    start = middle if name == MAP_NODE else settled
-    r1, r2 = _net_rss(start, name), _net_rss(last, name)
-    if not r1 or r2 is None:
+def _growth(settled: dict | None, last: dict | None, name: str) -> float | None:
+    """RSS growth from ``settled`` to ``last``."""
+    r1, r2 = _rss(settled, name), _rss(last, name)
+    return None if not r1 or r2 is None else (r2 - r1) / r1
+
+
+def map_line(samples: list[dict], t0: float, t1: float) -> tuple[float, float] | None:
+    """(a kB, b kB per m²) of the least-squares line RSS = a + b * explored m² of map_node over
+    the samples from t0 to t1 s; None with fewer than 3 of them or less than 1 m² of spread."""
+    points = [
+        (s["map"]["explored_m2"], _rss(s, MAP_NODE))
+        for s in samples
+        if t0 <= s["t"] <= t1 and s.get("map", {}).get("explored_m2") is not None and _rss(s, MAP_NODE)
+    ]
+    if len(points) < 3:
         return None
-    return (r2 - r1) / r1
+    mx = sum(x for x, _ in points) / len(points)
+    my = sum(y for _, y in points) / len(points)
+    sxx = sum((x - mx) ** 2 for x, _ in points)
+    if sxx < len(points):  # a spread (standard deviation) under 1 m²
+        return None
+    b = sum((x - mx) * (y - my) for x, y in points) / sxx
+    return my - b * mx, b
+
+
+def _map_growth(samples: list[dict], config: SoakConfig, last: dict | None) -> tuple[float | None, tuple | None]:
+    """map_node's RSS at the end over what its map explains: the line of RSS against explored
+    area over the samples from --settle to half the run, at the end's area. Memory that grows
+    with time, not with the map, shows as RSS above the line."""
+    if last is None or last.get("map", {}).get("explored_m2") is None or _rss(last, MAP_NODE) is None:
+        return None, None
+    line = map_line(samples, config.settle, last["t"] / 2)
+    if line is None:  # no new area to explain anything: judged as the other nodes
+        settled = next((s for s in samples if s["t"] >= config.settle), None)
+        return _growth(settled, last, MAP_NODE), None
+    expected = line[0] + line[1] * last["map"]["explored_m2"]
+    return (_rss(last, MAP_NODE) - expected) / expected, line
 
 
 def cpu_shares(samples: list[dict]) -> str:
@@ -85,12 +110,12 @@ def evaluate(samples: list[dict], rates: dict[str, float], saves: list[dict], co
     nodes = {}
     settled = next((s for s in samples if s["t"] >= config.settle), None)
     last = samples[-1] if samples else None
-    middle = next((s for s in samples if s["t"] >= last["t"] / 2), None) if last else None
+    map_growth, line = _map_growth(samples, config, last)
     for name in NODES:
         pids = {s["nodes"][name][0] for s in samples if s["nodes"].get(name)}
         start = settled["nodes"].get(name) if settled else None
         end = last["nodes"].get(name) if last else None
-        growth = _growth(settled, middle, last, name)
+        growth = map_growth if name == MAP_NODE else _growth(settled, last, name)
         nodes[name] = {
             "rss_mb_settled": None if not start or not start[1] else round(start[1] / 1024, 1),
             "rss_mb_end": None if not end or not end[1] else round(end[1] / 1024, 1),
@@ -102,6 +127,8 @@ def evaluate(samples: list[dict], rates: dict[str, float], saves: list[dict], co
             for key in MAP_KEYS.values():
                 nodes[name][f"{key}_settled"] = (settled or {}).get("map", {}).get(key)
                 nodes[name][f"{key}_end"] = (last or {}).get("map", {}).get(key)
+            nodes[name]["line_mb"] = None if line is None else round(line[0] / 1024, 1)
+            nodes[name]["line_kb_per_m2"] = None if line is None else round(line[1], 2)
     topics = {}
     for topic, nominal in TOPICS.items():
         rate = rates.get(topic)
@@ -132,8 +159,9 @@ def table(verdict: dict, sim_s: float, wall_s: float) -> str:
     if m.get("tree_mb_end") is not None:
         lines += [
             "",
-            f"{MAP_NODE}'s growth is that of its RSS less its octree from half the run to the end: "
-            f"explored area {m.get('explored_m2_settled')} -> {m.get('explored_m2_end')} m2, "
+            f"{MAP_NODE}'s growth is its RSS at the end above what its map explains: the line "
+            f"{m.get('line_mb')} MB + {m.get('line_kb_per_m2')} kB per m2 explored, fitted from the settle "
+            f"sample to half the run; explored area {m.get('explored_m2_settled')} -> {m.get('explored_m2_end')} m2, "
             f"the octree {m.get('tree_mb_settled')} -> {m['tree_mb_end']} MB",
         ]
     lines += ["", "| topic | nominal Hz | Hz over the last window | ok |", "| --- | ---: | ---: | --- |"]
