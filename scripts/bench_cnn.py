@@ -28,6 +28,7 @@ import torch  # noqa: E402
 
 from ssma_learning.bev import BevConfig, BevProjector  # noqa: E402
 from ssma_learning.segmentation import MobileNetSegmenter, SegmentationConfig, images_to_tensor  # noqa: E402
+from ssma_learning.vehicle import VEHICLE  # noqa: E402
 
 
 def camera(width: int = 320, height: int = 240, hfov_deg: float = 60.0, pitch_deg: float = 20.0):
@@ -43,7 +44,7 @@ def camera(width: int = 320, height: int = 240, hfov_deg: float = 60.0, pitch_de
 
 def bench(model: MobileNetSegmenter, config: BevConfig, calls: int, mirror: bool) -> dict:
     K, T, size = camera()
-    projector = BevProjector(K, T, size, config, ground_z=-0.17)
+    projector = BevProjector(K, T, size, config, ground_z=VEHICLE.ground_z)
     image = np.random.default_rng(0).integers(0, 255, (size[1], size[0], 3), dtype=np.uint8)
     warp, infer = [], []
     with torch.no_grad():
