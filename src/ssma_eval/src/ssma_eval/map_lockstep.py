@@ -58,7 +58,9 @@ class _Replay:
         self.diagnostics: dict[str, dict] = {}  # node name -> (stamp, values) of its latest status
         self.sim_time = 0.0
 
-    def start(self, runner: LaunchRunner, timeout: float, start_time: float) -> None:
+    def start(self, runner: LaunchRunner, timeout: float, start_time: float, services: tuple[str, ...] = ()) -> None:
+        """Waits for the master and every map_node's ~save_map (publishing the first /clock, on
+        which they start), then for each of ``services``."""
         import rosgraph
         import rospy
         from diagnostic_msgs.msg import DiagnosticArray
@@ -78,7 +80,7 @@ class _Replay:
             self.clock_pub.publish(first)
             return self._service_up(service)
 
-        for service in [f"/{name}/map/save_map" for name in MAPS]:
+        for service in [f"/{name}/map/save_map" for name in MAPS] + list(services):
             self._wait(lambda s=service: up(s), runner, timeout, f"service {service}")
 
     @staticmethod

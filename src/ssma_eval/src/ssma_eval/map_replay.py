@@ -159,13 +159,10 @@ def replay_maps(
     replay = _Replay(env)
     runner.start()
     try:
-        replay.start(runner, config.startup_timeout, start)
-        if snapshot_gt is not None:
-            # The snapshot node subscribes to the combined map's markers before it offers ~take:
-            # map_node builds its markers for subscribers only, so it must be there first.
-            replay._wait(
-                lambda: replay._service_up("/map_snapshot/take"), runner, config.startup_timeout, "/map_snapshot/take"
-            )
+        # The snapshot node subscribes to the combined map's markers before it offers ~take:
+        # map_node builds its markers for subscribers only, so it must be there first.
+        services = ("/map_snapshot/take",) if snapshot_gt is not None else ()
+        replay.start(runner, config.startup_timeout, start, services)
         replay.play(bag, start, end, runner, config)
         replay.finish(end, config.flush_timeout)
         if snapshot_gt is not None:
