@@ -9,7 +9,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends ca-certificates
 WORKDIR /ssma
 # Package lists first, so the apt and pip layers are cached across source changes.
 COPY scripts/apt-packages.txt scripts/setup.sh scripts/
-COPY requirements.txt ./
+COPY requirements.txt constraints.txt ./
 RUN apt-get update && apt-get install -y --no-install-recommends \
       $(grep -v '^\s*#' scripts/apt-packages.txt | sed '/^\s*$/d') \
     && rm -rf /var/lib/apt/lists/*

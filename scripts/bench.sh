@@ -5,6 +5,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 [[ "${1:-}" == "-h" || "${1:-}" == "--help" ]] && { sed -n '2p' "$0"; exit 0; }
 "$root/scripts/bench_sim.sh" "$@"
 "$root/scripts/bench_map.sh"
+"$root/scripts/bench_vo.sh"
 # shellcheck disable=SC1091
 set +u; set --; source "$root/scripts/env.sh"; set -u
 python "$root/scripts/bench_cnn.py"

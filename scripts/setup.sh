@@ -35,7 +35,7 @@ fi
 
 # 2. Python venv on Debian's interpreter, so rospy, cv2 and cv_bridge import
 stamp=.venv/.requirements.sha256
-want=$(sha256sum requirements.txt | cut -d' ' -f1)
+want=$(cat requirements.txt constraints.txt | sha256sum | cut -d" " -f1)
 if [[ ! -x .venv/bin/python ]]; then
   log "creating .venv from /usr/bin/python3"
   /usr/bin/python3 -m venv --system-site-packages .venv

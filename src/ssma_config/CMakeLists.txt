@@ -11,8 +11,8 @@ find_package(yaml-cpp REQUIRED)
 
 catkin_package(INCLUDE_DIRS include LIBRARIES ssma_config ssma_config_ros CATKIN_DEPENDS xmlrpcpp)
 
-# ROS-free: the YAML reader of every core library.
-add_library(ssma_config src/yaml_reader.cpp)
+# ROS-free: the YAML reader of every core library, and atomic file writes.
+add_library(ssma_config src/yaml_reader.cpp src/atomic_file.cpp)
 target_include_directories(ssma_config PUBLIC include)
 target_link_libraries(ssma_config PUBLIC yaml-cpp)
 

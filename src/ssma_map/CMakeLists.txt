@@ -17,7 +17,6 @@ catkin_package(INCLUDE_DIRS include LIBRARIES ssma_map_core)
 
 # ROS-free core: MobilityOcTree, point-cloud insertion, fusion, 2D products, config.
 add_library(ssma_map_core
-  src/atomic_file.cpp
   src/mobility_octree.cpp
   src/morton.cpp
   src/point_cloud_integrator.cpp

@@ -9,7 +9,7 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "ssma_map/atomic_file.h"
+#include "ssma_config/atomic_file.h"
 
 namespace ssma_map {
 
@@ -49,7 +49,7 @@ void writeImage(const std::filesystem::path& path, const cv::Mat& img) {
   const std::string tmp = path.string() + ".tmp.png";
   if (!cv::imwrite(tmp, img)) throw std::runtime_error("cannot write " + tmp);
   std::string error;
-  if (!commitTemporary(tmp, path.string(), &error)) throw std::runtime_error(error);
+  if (!ssma_config::commitTemporary(tmp, path.string(), &error)) throw std::runtime_error(error);
 }
 
 std::string npyHeader(int height, int width) {
@@ -100,7 +100,7 @@ void saveClassGrid(const ClassGrid& g, const std::string& dir_name, const std::s
     return static_cast<bool>(out);
   };
   std::string error;
-  if (!writeFileAtomically(npy, write_npy, &error)) throw std::runtime_error(error);
+  if (!ssma_config::writeFileAtomically(npy, write_npy, &error)) throw std::runtime_error(error);
   const std::string yaml = (dir / (prefix + ".yaml")).string();
   const auto write_yaml = [&](std::ostream& out) {
     out << "# Mobility class grid of an SSMA map, frame 'map'. Image row 0 is the largest y (map_server\n"
@@ -115,7 +115,7 @@ void saveClassGrid(const ClassGrid& g, const std::string& dir_name, const std::s
         << "sources: {1: visual, 2: proprioceptive, 3: both}\n";
     return static_cast<bool>(out);
   };
-  if (!writeFileAtomically(yaml, write_yaml, &error)) throw std::runtime_error(error);
+  if (!ssma_config::writeFileAtomically(yaml, write_yaml, &error)) throw std::runtime_error(error);
 }
 
 }  // namespace ssma_map

@@ -5,7 +5,7 @@
 #include <filesystem>
 #include <fstream>
 
-#include "ssma_map/atomic_file.h"
+#include "ssma_config/atomic_file.h"
 #include "ssma_map/morton.h"
 #include "tree_walk.h"
 
@@ -193,7 +193,7 @@ bool MobilityMap::save(const std::string& base, std::string* error) const {
   const auto write_ot = [&](std::ostream& s) { return tree_->writeMobilityTree(s); };
   const auto write_bt = [&](std::ostream& s) { return tree_->writeOccupancyBinary(s); };
   std::string why;
-  if (!writeFileAtomically(base + ".ot", write_ot, &why) || !writeFileAtomically(base + ".bt", write_bt, &why)) {
+  if (!ssma_config::writeFileAtomically(base + ".ot", write_ot, &why) || !ssma_config::writeFileAtomically(base + ".bt", write_bt, &why)) {
     if (error) *error = why;
     return false;
   }

@@ -17,10 +17,11 @@
 #include <random>
 #include <thread>
 
-#include "ssma_map/atomic_file.h"
+#include "ssma_config/atomic_file.h"
 #include "ssma_map/mobility_map.h"
 
 using namespace ssma_map;
+using namespace ssma_config;
 using Clock = std::chrono::steady_clock;
 
 namespace {

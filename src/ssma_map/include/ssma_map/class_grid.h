@@ -40,7 +40,7 @@ struct ClassGrid {
 /// `class_cost` when `expected` is true, else the cost of the most likely class.
 std::vector<int8_t> costGrid(const ClassGrid& grid, const std::array<int, 3>& class_cost, bool expected);
 
-/// Writes into `dir` (created if missing), each file atomically (atomic_file.h):
+/// Writes into `dir` (created if missing), each file atomically (ssma_config/atomic_file.h):
 ///   <prefix>_class.png       8-bit class id (0, 1, 2; 255 unexplored)
 ///   <prefix>_explored.png    8-bit, 255 explored, 0 not
 ///   <prefix>_sources.png     8-bit EvidenceSource bits

@@ -108,7 +108,7 @@ class MobilityMap {
   void clear();
   /// Writes `<base>.ot` (occupancy and classes, MobilityOcTree) and `<base>.bt` (occupancy
   /// only, an OctoMap OcTree that octovis and the octomap tools open), each atomically
-  /// (atomic_file.h: a save killed at any point leaves each file whole, old or new).
+  /// (ssma_config/atomic_file.h: a save killed at any point leaves each file whole, old or new).
   /// On failure returns false and says why in `error`.
   bool save(const std::string& base, std::string* error) const;
   /// Replaces the map with the .ot file at `path`. A missing, empty, corrupt, truncated or

@@ -1,4 +1,4 @@
-#include "ssma_map/atomic_file.h"
+#include "ssma_config/atomic_file.h"
 
 #include <fcntl.h>
 #include <signal.h>
@@ -10,7 +10,7 @@
 #include <filesystem>
 #include <fstream>
 
-namespace ssma_map {
+namespace ssma_config {
 
 namespace {
 
@@ -98,4 +98,4 @@ bool writeFileAtomically(const std::string& path, const std::function<bool(std::
   return commitTemporary(tmp, path, error);
 }
 
-}  // namespace ssma_map
+}  // namespace ssma_config

@@ -7,7 +7,7 @@
 #include <iosfwd>
 #include <string>
 
-namespace ssma_map {
+namespace ssma_config {
 
 /// Writes `path` through a temporary file beside it (same directory, so the rename cannot
 /// cross file systems; named after this process, so two writers do not share one), which
@@ -31,4 +31,4 @@ std::string temporaryPath(const std::string& path, long pid);
 /// returns how many were removed.
 int removeStaleTemporaries(const std::string& path);
 
-}  // namespace ssma_map
+}  // namespace ssma_config
