@@ -39,6 +39,7 @@ VoConfig loadVoConfig(const YAML::Node& root, const std::set<std::string>& other
   c.scale_source = scaleSourceFromString(scale);
 
   // Tracking. Pixel sizes are for a 320 px wide image (the core scales them with the width).
+  r.boolean("equalize", &c.equalize);
   r.integer("max_features", &c.max_features, 20, 5000);
   r.number("min_feature_distance", &c.min_feature_distance, 1.0, 100.0);
   r.number("corner_quality", &c.corner_quality, 1e-4, 0.99);
@@ -71,6 +72,9 @@ VoConfig loadVoConfig(const YAML::Node& root, const std::set<std::string>& other
   r.number("ground_max_tilt_deg", &c.ground_max_tilt_deg, 0.1, 89.0);
   r.positive("ground_inlier", &c.ground_inlier, 10.0);
   r.integer("ground_min_points", &c.ground_min_points, 3, 1000);
+  r.integer("ground_filter_frames", &c.ground_filter_frames, 1, 100);
+  r.positive("ground_max_step", &c.ground_max_step, 1.0);
+  r.boolean("ground_residuals", &c.ground_residuals);
   r.positive("ground_sigma", &c.ground_sigma, 10.0);
   r.positive("wheel_sigma", &c.wheel_sigma, 10.0);
 

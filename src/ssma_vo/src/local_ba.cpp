@@ -113,7 +113,8 @@ BaSummary adjustWindow(std::deque<Keyframe>& window, std::unordered_map<int, Map
   ceres::Problem problem(problem_options);
   ceres::HuberLoss pixel_loss(config.huber_px);
   ceres::HuberLoss height_loss(2.0);
-  const bool use_ground = config.scale_source == ScaleSource::kGround || config.scale_source == ScaleSource::kBoth;
+  const bool use_ground =
+      config.ground_residuals && (config.scale_source == ScaleSource::kGround || config.scale_source == ScaleSource::kBoth);
   const bool use_wheel = config.scale_source == ScaleSource::kWheel || config.scale_source == ScaleSource::kBoth;
   for (size_t k = 0; k < window.size(); ++k) {
     for (const auto& obs : window[k].observations) {

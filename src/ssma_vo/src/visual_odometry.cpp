@@ -28,22 +28,28 @@ VisualOdometry::Impl::Impl(const PinholeCamera& cam, const VoConfig& cfg)
   reference_pose = pose;
 }
 
-Eigen::Isometry3d VisualOdometry::Impl::propagate(double dt, double wheel_speed) const {
-  if (std::isfinite(wheel_speed)) {
-    // Straight ahead along base_link's x at the wheels' speed, the heading kept.
-    const Eigen::Isometry3d base = pose * config.base_to_camera.inverse();
-    Eigen::Isometry3d moved = base;
-    moved.translation() += base.linear() * Eigen::Vector3d(wheel_speed * dt, 0, 0);
-    return moved * config.base_to_camera;
+Eigen::Isometry3d VisualOdometry::Impl::propagate(double dt, double wheel_speed, const Eigen::Vector3d& gyro) const {
+  // In base_link: the last frame-to-frame motion, scaled to dt, where no sensor says better.
+  const Eigen::Isometry3d& b2c = config.base_to_camera;
+  const bool recent = dt <= 1.0 && motion_dt > 0;
+  const Eigen::Isometry3d last = b2c * motion * b2c.inverse();
+  const double k = recent ? dt / motion_dt : 0.0;
+  const Eigen::AngleAxisd last_turn(last.linear());
+  Eigen::Matrix3d turn = Eigen::AngleAxisd(last_turn.angle() * k, last_turn.axis()).toRotationMatrix();
+  if (gyro.allFinite()) {
+    const Eigen::Vector3d w = gyro * dt;
+    turn = w.norm() > 1e-12 ? Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix() : Eigen::Matrix3d::Identity();
   }
-  // Constant velocity for a short gap, then standing: a guess, not a measurement.
-  if (dt > 1.0 || motion_dt <= 0) return pose;
-  const double k = dt / motion_dt;
+  Eigen::Vector3d shift = last.translation() * k;
+  if (std::isfinite(wheel_speed)) {
+    // Along base_link's x halfway through the turn.
+    const Eigen::AngleAxisd half(turn);
+    shift = Eigen::AngleAxisd(0.5 * half.angle(), half.axis()) * Eigen::Vector3d(wheel_speed * dt, 0, 0);
+  }
   Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
-  const Eigen::AngleAxisd aa(motion.linear());
-  step.linear() = Eigen::AngleAxisd(aa.angle() * k, aa.axis()).toRotationMatrix();
-  step.translation() = motion.translation() * k;
-  return pose * step;
+  step.linear() = turn;
+  step.translation() = shift;
+  return pose * b2c.inverse() * step * b2c;
 }
 
 bool VisualOdometry::Impl::trackPose(const Eigen::Isometry3d& predicted, Eigen::Isometry3d* out, int* inliers,
@@ -220,7 +226,7 @@ FrameResult VisualOdometry::Impl::process(const FrameInput& frame) {
   if (!quality.empty()) {
     last_stamp = frame.stamp;
     r.issue = quality;
-    finish(&r, propagate(dt, frame.wheel_speed), dt, false);
+    finish(&r, propagate(dt, frame.wheel_speed, frame.gyro), dt, false);
     return done(TrackStatus::kRejected);
   }
   r.issue = gap;
@@ -258,7 +264,7 @@ FrameResult VisualOdometry::Impl::process(const FrameInput& frame) {
       finish(&r, pose, dt, true);
       return done(TrackStatus::kStill);
     }
-    finish(&r, propagate(dt, frame.wheel_speed), dt, false);
+    finish(&r, propagate(dt, frame.wheel_speed, frame.gyro), dt, false);
     return done(TrackStatus::kInitializing);
   }
 
@@ -274,9 +280,9 @@ FrameResult VisualOdometry::Impl::process(const FrameInput& frame) {
   }
   Eigen::Isometry3d now;
   Eigen::Matrix<double, 6, 6> info;
-  if (!trackPose(propagate(dt, std::numeric_limits<double>::quiet_NaN()), &now, &r.inliers, &info)) {
+  if (!trackPose(propagate(dt, std::numeric_limits<double>::quiet_NaN(), frame.gyro), &now, &r.inliers, &info)) {
     ++stats.tracking_losses;
-    const Eigen::Isometry3d guess = propagate(dt, frame.wheel_speed);
+    const Eigen::Isometry3d guess = propagate(dt, frame.wheel_speed, frame.gyro);
     resetMap(guess);
     if (r.issue.empty()) r.issue = "tracking lost";
     finish(&r, guess, dt, false);

@@ -21,7 +21,10 @@ struct VisualOdometry::Impl {
   FrameResult process(const FrameInput& frame);
   /// Pose of the camera from PnP on the tracks with map points; false when lost.
   bool trackPose(const Eigen::Isometry3d& predicted, Eigen::Isometry3d* pose, int* inliers, Eigen::Matrix<double, 6, 6>* info);
-  Eigen::Isometry3d propagate(double dt, double wheel_speed) const;
+  /// The camera pose `dt` after the last frame without the images: rotation from the gyro
+  /// (else the last motion), translation from the wheels (else the last motion), the last
+  /// motion only for gaps up to 1 s.
+  Eigen::Isometry3d propagate(double dt, double wheel_speed, const Eigen::Vector3d& gyro) const;
   void finish(FrameResult* r, const Eigen::Isometry3d& odom_to_camera, double dt, bool visual);
 
   // Map (vo_mapping.cpp).
@@ -34,8 +37,11 @@ struct VisualOdometry::Impl {
   /// A keyframe at the current frame with camera pose `pose` (refined by the BA on return).
   void addKeyframe(double stamp, Eigen::Isometry3d* pose);
   bool needKeyframe(double stamp, double flow_since_kf, int tracked_points) const;
-  /// Ground plane of keyframe `kf` from its points; marks the inliers.
-  void fitGround(detail::Keyframe& kf);
+  /// Ground plane of keyframe `kf` from its points; marks the inliers. Returns the camera's
+  /// height over it in map units, NaN when there is no plane.
+  double fitGround(detail::Keyframe& kf);
+  /// Scales the window's keyframes and points by `s` about the newest keyframe.
+  void rescaleWindow(double s);
   /// Scale of the new map's unit baseline: metres per unit, or NaN when unknown.
   double initialScale(const std::vector<Eigen::Vector3d>& points_ref, double wheel_distance);
   /// Forgets the map; the current frame becomes the reference of the next initialisation.
@@ -72,6 +78,7 @@ struct VisualOdometry::Impl {
   int reference_tracks = 0;
 
   std::deque<detail::Keyframe> window;
+  std::deque<double> heights;  //!< recent camera_height / fitted height ratios (scale filter)
   std::unordered_map<int, detail::MapPoint> points;
   int next_point = 0, next_kf = 0;
   int last_kf_points = 0;

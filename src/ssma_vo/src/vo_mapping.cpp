@@ -36,6 +36,7 @@ void VisualOdometry::Impl::resetMap(const Eigen::Isometry3d& reference) {
   has_map = false;
   window.clear();
   points.clear();
+  heights.clear();
   tracker.clear();
   tracker.detect(-1);
   reference_pose = reference;
@@ -188,7 +189,15 @@ bool VisualOdometry::Impl::needKeyframe(double stamp, double flow_since_kf, int 
   return stamp - window.back().stamp > config.keyframe_max_interval && flow_since_kf > 4 * config.still_px * px_scale;
 }
 
-void VisualOdometry::Impl::fitGround(Keyframe& kf) {
+void VisualOdometry::Impl::rescaleWindow(double s) {
+  // About the newest keyframe's centre: the current pose stays, the map and the older
+  // keyframes move, and the motion from here on has the corrected scale.
+  const Eigen::Vector3d c = window.back().odom_to_camera.translation();
+  for (Keyframe& k : window) k.odom_to_camera.translation() = c + s * (k.odom_to_camera.translation() - c);
+  for (auto& [id, p] : points) p.X = c + s * (p.X - c);
+}
+
+double VisualOdometry::Impl::fitGround(Keyframe& kf) {
   std::vector<Eigen::Vector3d> cam;
   std::vector<int> ids;
   const Eigen::Isometry3d c2w = kf.odom_to_camera.inverse();
@@ -203,13 +212,14 @@ void VisualOdometry::Impl::fitGround(Keyframe& kf) {
                                                            config.ground_min_points);
   kf.has_ground = plane.ok;
   last_ground_points = plane.ok ? static_cast<int>(plane.inliers.size()) : 0;
-  if (!plane.ok) return;
+  if (!plane.ok) return std::numeric_limits<double>::quiet_NaN();
   kf.ground_down = plane.down;
   for (int i : plane.inliers) {
     MapPoint& mp = points[ids[i]];
     mp.ground = true;
     mp.ground_kf = kf.id;
   }
+  return plane.height;
 }
 
 void VisualOdometry::Impl::addKeyframe(double stamp, Eigen::Isometry3d* now) {
@@ -240,9 +250,26 @@ void VisualOdometry::Impl::addKeyframe(double stamp, Eigen::Isometry3d* now) {
     kf.observations.push_back({id, uv});
   }
   window.push_back(kf);
+  const bool ground = config.scale_source == ScaleSource::kGround || config.scale_source == ScaleSource::kBoth;
   fitGround(window.back());
-  const detail::BaSummary ba = detail::adjustWindow(window, points, camera, config);
+  VoConfig ba_config = config;
+  ba_config.ground_residuals = ground && config.ground_residuals;
+  const detail::BaSummary ba = detail::adjustWindow(window, points, camera, ba_config);
   last_scale_correction = ba.scale_before > 0 ? ba.scale_after / ba.scale_before : 1;
+  if (ground) {
+    // The ground plane through the adjusted points: a robust, rate-limited scale correction.
+    const double height = fitGround(window.back());
+    if (std::isfinite(height)) {
+      heights.push_back(config.camera_height / height);
+      while (static_cast<int>(heights.size()) > config.ground_filter_frames) heights.pop_front();
+      std::deque<double> h = heights;
+      std::nth_element(h.begin(), h.begin() + h.size() / 2, h.end());
+      const double s = std::clamp(h[h.size() / 2], 1.0 - config.ground_max_step, 1.0 + config.ground_max_step);
+      rescaleWindow(s);
+      for (double& x : heights) x /= s;
+      last_scale_correction *= s;
+    }
+  }
   *now = window.back().odom_to_camera;
   if (kDebug)
     std::fprintf(stderr, "kf %d: obs %zu ground %d (res %d) scale x%.3f outliers %d points %zu\n", kf.id,

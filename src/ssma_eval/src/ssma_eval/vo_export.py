@@ -13,6 +13,9 @@ compares against:
   (position linear, rotation slerp between the two samples around the stamp). Frames outside
   the ground truth's span get no line. Vehicle resets (ground-truth steps faster than 10 m/s)
   are reported by the frame after them: no VO follows a teleport.
+- ``wheel_speed.txt``: ``stamp speed`` at each frame, the wheels' mean speed from
+  /vehicle/state's wheel_rpm and config/vehicle.yaml's wheel_radius (wheel odometry: it
+  slips; vo_run reads it for ``--scale wheel|both`` and to propagate lost frames).
 
 ``--start S --duration D`` export the frames recorded from S s into the bag for D s (bag time,
 as ``rosbag play -s S -u D``). Text files are written whole or not at all (a temporary beside
@@ -35,6 +38,7 @@ import yaml
 
 from ssma_eval.bag_summary import SummaryConfig
 from ssma_learning.ros.bag_source import BagReadError, open_bag, transform_matrix
+from ssma_learning.vehicle import load_vehicle
 
 _log = logging.getLogger(__name__)
 
@@ -54,6 +58,7 @@ class ExportConfig:
     image_topic: str = "/camera/image_raw"
     info_topic: str = "/camera/camera_info"
     odom_topic: str = "/ground_truth/odom"
+    state_topic: str = "/vehicle/state"
     base_frame: str = "base_link"
     #: s of ground truth read either side of the exported window, so that its first and last
     #: frames have samples around them
@@ -258,9 +263,10 @@ class _Progress:
             self.bar.close()
 
 
-def _write_frames(bag, bag_path, folders, window, config: ExportConfig) -> tuple[list, list]:
+def _write_frames(bag, bag_path, folders, window, config: ExportConfig) -> tuple[list, list, list]:
     """Writes the frames recorded in [lo, hi) as PNGs into ``folders`` (grey, colour or None);
-    returns their stamps and the odometry rows (t, x, y, z, qx, qy, qz, qw) within the margin."""
+    returns their stamps, the odometry rows (t, x, y, z, qx, qy, qz, qw) and the wheel rows
+    (t, mean wheel rpm) within the margin."""
     import cv2
     import rospy
 
@@ -268,11 +274,16 @@ def _write_frames(bag, bag_path, folders, window, config: ExportConfig) -> tuple
     span = {"start_time": rospy.Time.from_sec(max(lo - margin, bag.get_start_time()))}
     if math.isfinite(hi):
         span["end_time"] = rospy.Time.from_sec(hi + margin)
-    stamps, odom = [], []
+    stamps, odom, wheels = [], [], []
     progress = _Progress(expected, f"vo-export {bag_path.name}")
+    topics = [config.image_topic, config.odom_topic, config.state_topic]
     try:
-        for topic, msg, recorded in _messages(bag, bag_path, topics=[config.image_topic, config.odom_topic], **span):
-            if topic == config.odom_topic:
+        for topic, msg, recorded in _messages(bag, bag_path, topics=topics, **span):
+            if topic == config.state_topic:
+                rpm = np.asarray(msg.wheel_rpm, float)
+                if rpm.size and np.all(np.isfinite(rpm)):
+                    wheels.append((msg.header.stamp.to_sec(), float(rpm.mean())))
+            elif topic == config.odom_topic:
                 if msg.child_frame_id and msg.child_frame_id != config.base_frame:
                     what = f"the pose of {msg.child_frame_id!r}, not of {config.base_frame!r}"
                     raise ExportError(f"{bag_path}: {config.odom_topic} is {what}")
@@ -290,7 +301,18 @@ def _write_frames(bag, bag_path, folders, window, config: ExportConfig) -> tuple
                 progress.update()
     finally:
         progress.close()
-    return stamps, odom
+    return stamps, odom, wheels
+
+
+def wheel_speed_text(t: np.ndarray, wheels: list, wheel_radius: float) -> str:
+    """``stamp speed`` a line: the wheels' mean speed (m/s, signed; wheel odometry, which slips)
+    at each frame stamp, interpolated between the /vehicle/state samples around it."""
+    w = np.asarray(wheels, float).reshape(-1, 2)
+    if len(w) < 2:
+        return ""
+    speed = np.interp(t, w[:, 0], w[:, 1]) * 2.0 * math.pi / 60.0 * wheel_radius
+    inside = (t >= w[0, 0]) & (t <= w[-1, 0])
+    return "".join(f"{s:.9f} {v:.6f}\n" for s, v in zip(t[inside], speed[inside]))
 
 
 def export_bag(
@@ -322,7 +344,7 @@ def export_bag(
         for folder in filter(None, folders):
             folder.mkdir(parents=True, exist_ok=True)
         (out / "times.txt").unlink(missing_ok=True)
-        stamps, odom = _write_frames(bag, bag_path, folders, (lo, hi, min(expected, count)), config)
+        stamps, odom, wheels = _write_frames(bag, bag_path, folders, (lo, hi, min(expected, count)), config)
     if not stamps:
         window = f"from {start} s into the bag" + ("" if duration is None else f" for {duration} s")
         raise ExportError(f"{bag_path}: no {config.image_topic} frames {window}")
@@ -345,6 +367,7 @@ def export_bag(
     write_text_atomic(out / "groundtruth.txt", tum_text(t[inside], base @ camera.mount))
     write_text_atomic(out / "calib.txt", calib_text(camera.K))
     write_text_atomic(out / "camera.yaml", camera_yaml(camera, config.base_frame))
+    write_text_atomic(out / "wheel_speed.txt", wheel_speed_text(t, wheels, load_vehicle().wheel_radius))
     write_text_atomic(out / "times.txt", "".join(f"{s:.9f}\n" for s in t))
     resets = np.flatnonzero(inside)[jump_indices(t[inside], base[:, :3, 3], config.teleport_speed)]
     gt_span = (float(odom[:, 0].min()), float(odom[:, 0].max())) if len(odom) else None

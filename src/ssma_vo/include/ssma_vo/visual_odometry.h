@@ -60,6 +60,15 @@ struct VoConfig {
   double ground_max_tilt_deg = 15.0; //!< fitted plane's normal off the vehicle's up
   double ground_inlier = 0.04;       //!< m: plane inlier distance (RANSAC)
   int ground_min_points = 12;        //!< inliers for a plane
+  /// Scale from the ground: at each keyframe, the median of the last ground_filter_frames
+  /// ratios camera_height / fitted height rescales the window about the newest keyframe, by
+  /// at most ground_max_step; the bundle adjustment then keeps its two oldest keyframes.
+  int ground_filter_frames = 7;
+  double ground_max_step = 0.05;     //!< largest relative scale change at one keyframe
+  /// Also a ground-height residual per ground point in the bundle adjustment (then only the
+  /// oldest keyframe is held). Off: on the simulator it let the window's scale run away
+  /// (docs/experiments.md).
+  bool ground_residuals = false;
   double ground_sigma = 0.02;        //!< m: ground height residual's standard deviation
   double wheel_sigma = 0.05;         //!< relative: wheel distance residual's standard deviation
 
@@ -79,6 +88,9 @@ struct FrameInput {
   cv::Mat image;                     //!< CV_8UC1, or CV_8UC3 (rgb: `bgr` false)
   bool bgr = false;
   double wheel_speed = std::numeric_limits<double>::quiet_NaN();  //!< m/s, signed; NaN: none
+  /// rad/s of base_link in base_link, the mean since the previous frame (an IMU's gyro);
+  /// NaN: none. Predicts the rotation for tracking, and propagates it while not tracking.
+  Eigen::Vector3d gyro = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
 };
 
 enum class TrackStatus {

@@ -204,4 +204,38 @@ Eigen::Isometry3d pitchedCameraMount(double height, double pitch_deg) {
   return mount;
 }
 
+std::vector<double> readWheelSpeeds(const std::string& dir, const std::vector<double>& stamps) {
+  const fs::path path = fs::path(dir) / "wheel_speed.txt";
+  std::ifstream in(path);
+  if (!in) return {};
+  std::vector<std::pair<double, double>> rows;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream fields(line);
+    double t, v;
+    std::string extra;
+    if (!(fields >> t >> v) || (fields >> extra) || !std::isfinite(t) || !std::isfinite(v) ||
+        (!rows.empty() && t <= rows.back().first))
+      throw InputError(path.string() + ": line " + std::to_string(number) + " is not 'stamp speed' after the line before");
+    rows.emplace_back(t, v);
+  }
+  std::vector<double> out(stamps.size(), std::numeric_limits<double>::quiet_NaN());
+  if (rows.empty()) return out;
+  for (size_t i = 0; i < stamps.size(); ++i) {
+    const double t = stamps[i];
+    auto hi = std::lower_bound(rows.begin(), rows.end(), std::make_pair(t, -1e300));
+    if (hi == rows.end()) continue;
+    if (hi->first == t) {
+      out[i] = hi->second;
+      continue;
+    }
+    if (hi == rows.begin()) continue;
+    const auto lo = std::prev(hi);
+    const double a = (t - lo->first) / (hi->first - lo->first);
+    out[i] = lo->second + a * (hi->second - lo->second);
+  }
+  return out;
+}
+
 }  // namespace ssma_vo

@@ -29,6 +29,11 @@ struct ImageSequence {
 /// image) or TUM (rgb.txt: `stamp rgb/NAME.png` lines, `#` comments). Throws InputError.
 ImageSequence openImageSequence(const std::string& dir);
 
+/// Wheel speeds (m/s) at `stamps` from DIR/wheel_speed.txt (`stamp speed` lines, as
+/// `ssma vo-export` writes them), interpolated; NaN outside its span. Empty when the file is
+/// absent; throws InputError naming the line when it is malformed.
+std::vector<double> readWheelSpeeds(const std::string& dir, const std::vector<double>& stamps);
+
 /// One frame as CV_8UC1, or CV_8UC3 in OpenCV's BGR order (`*bgr` true); a 4-channel image
 /// loses its alpha. Throws InputError naming the file when it is unreadable or not 8-bit.
 cv::Mat readFrame(const std::string& path, bool* bgr);

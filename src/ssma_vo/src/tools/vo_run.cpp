@@ -243,10 +243,11 @@ int run(const Options& o) {
   if (!o.quiet) {
     std::fprintf(stderr, "vo_run: %zu frames of %s (%s), intrinsics %s, mount %s\n", n, seq.image_dir.c_str(),
                  seq.layout.c_str(), intrinsics.c_str(), mount.c_str());
-    if (o.scale == "wheel" || o.scale == "both") {
-      std::fprintf(stderr, "vo_run: note: an image folder has no wheel speeds; --scale %s gets none\n",
-                   o.scale.c_str());
-    }
+  }
+  const std::vector<double> wheel = readWheelSpeeds(o.images, seq.stamps);
+  if (!o.quiet && wheel.empty() && (o.scale == "wheel" || o.scale == "both")) {
+    std::fprintf(stderr, "vo_run: note: %s has no wheel_speed.txt; --scale %s gets no wheel speeds\n", o.images.c_str(),
+                 o.scale.c_str());
   }
 
   std::vector<StampedPose> trajectory;
@@ -264,6 +265,7 @@ int run(const Options& o) {
     frame.stamp = seq.stamps[i];
     frame.image = i == 0 ? image : readFrame(seq.images[i], &bgr);
     frame.bgr = bgr;
+    if (!wheel.empty()) frame.wheel_speed = wheel[i];
     if (frame.image.size() != image.size()) {
       throw InputError("image " + seq.images[i] + " is " + std::to_string(frame.image.cols) + "x" +
                        std::to_string(frame.image.rows) + ", the first was " + std::to_string(image.cols) + "x" +
