@@ -205,3 +205,27 @@ def test_ground_truth_jumps_are_counted_and_warned_of(tmp_path, capsys):
     assert r["path_m"] == pytest.approx(r["gt_jump_m"] + 19.9, abs=0.1)
     assert vo_eval.main(["--est", str(est), "--gt", str(gt)]) == 0
     assert "jumps 1 times (vehicle resets, 25.1 m of path_m)" in capsys.readouterr().err
+
+
+def test_split_resets_aligns_each_stretch_on_its_own(tmp_path):
+    # The circle, teleported 50 m after its first half; the estimate follows each half with a
+    # rigid offset of its own (a re-initialised odometry): no drift within either stretch.
+    t, xyz, quat = circle()
+    half = N_CIRCLE // 2
+    gt_xyz = xyz.copy()
+    gt_xyz[half:] += (50.0, 0.0, 0.0)
+    gt = write_tum(tmp_path / "gt.txt", t, gt_xyz, quat)
+    est_xyz = xyz.copy()
+    est_xyz[:half] += (1.0, 2.0, 0.0)
+    est_xyz[half:] = xyz[half:] @ rotation_z(0.4).T + (-3.0, 1.0, 0.0)
+    est_quat = quat.copy()
+    est_quat[half:] = quat_product((0, 0, math.sin(0.2), math.cos(0.2)), quat[half:])
+    est = write_tum(tmp_path / "est.txt", t, est_xyz, est_quat)
+    whole = evaluate(est, gt)
+    assert whole["gt_jumps"] == 1 and whole["ape_se3_m"] > 5.0
+    split = evaluate(est, gt, split_resets=True)
+    assert len(split["drives"]) == 2
+    assert split["drives"][1]["poses"] == N_CIRCLE - half - vo_eval.EvalConfig.settle_poses
+    assert split["total"]["ape_se3_m"] < 1e-6 and split["total"]["gt_jumps"] == 0
+    # Both stretches' paths (299 and 294 steps of the loop), the teleport left out.
+    assert split["total"]["path_m"] == pytest.approx(2 * math.pi * RADIUS * (N_CIRCLE - 2 - 5) / N_CIRCLE, rel=1e-3)

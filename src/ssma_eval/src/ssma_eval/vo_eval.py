@@ -12,10 +12,9 @@ pairs their poses by stamp (within 0.01 s) and reports, with evo (evo_ape -a / -
   Segments are measured on the ground truth, so that an estimate's wrong scale shows as error
   rather than as longer or shorter segments; the estimate is the SE(3)-aligned, unscaled one.
 
-Give --est and --gt once per drive to pool drives (each aligned on its own; APE and RPE are the
-RMSE over all their errors, path_m the sum). ``gt_jumps`` counts the ground truth's vehicle resets
-(steps faster than 10 m/s; ``gt_jump_m`` their length, part of path_m). The JSON goes to stdout
-(and --json).
+Give --est and --gt once per drive to pool drives (each aligned on its own; APE and RPE the RMSE
+over all their errors, path_m the sum). ``gt_jumps`` counts the vehicle resets (ground-truth steps
+faster than 10 m/s, ``gt_jump_m`` long); --split-resets makes each stretch between them a drive.
 """
 
 from __future__ import annotations
@@ -48,12 +47,16 @@ class EvalConfig:
     rel_delta_tol: float = 0.1
     #: m/s: a ground-truth step faster than this is a vehicle reset (counted in gt_jumps)
     teleport_speed: float = SummaryConfig.teleport_speed
+    #: split_resets: poses left out after each reset (the vehicle settles, the estimate restarts)
+    settle_poses: int = 5
+    #: split_resets: stretches between resets with fewer poses, or less path, are left out
+    min_poses: int = 30
+    min_path_m: float = 5.0
 
 
 @dataclasses.dataclass
 class _Drive:
     """One drive's figures and the error samples that totals pool."""
-
     result: dict
     se3_err: np.ndarray
     sim3_err: np.ndarray
@@ -119,7 +122,7 @@ def _rounded(d: dict) -> dict:
 
 
 def _evaluate_drive(est_path, gt_path, label: str | None, config: EvalConfig) -> _Drive:
-    from evo.core import filters, geometry, metrics, sync
+    from evo.core import sync
 
     gt = read_tum(gt_path, "ground truth")
     est = read_tum(est_path, label)
@@ -133,6 +136,41 @@ def _evaluate_drive(est_path, gt_path, label: str | None, config: EvalConfig) ->
         ) from None
     if gt_s.num_poses < 3:
         raise EvalError(f"only {gt_s.num_poses} poses of {est_path} pair with {gt_path}: too few to align")
+    return _drive_figures(gt_s, est_s, label, est_path, gt_path, est.num_poses, config)
+
+
+def _stretches(est_path, gt_path, label: str | None, config: EvalConfig) -> list[_Drive]:
+    """The drive cut at the ground truth's resets into stretches, each evaluated as a drive of
+    its own (the vehicle teleported: a new sequence for any odometry)."""
+    from evo.core import sync
+
+    gt = read_tum(gt_path, "ground truth")
+    est = read_tum(est_path, label)
+    try:
+        gt_s, est_s = sync.associate_trajectories(gt, est, max_diff=config.max_diff_s)
+    except sync.SyncException:
+        raise EvalError(f"no pose of {est_path} is within {config.max_diff_s} s of one of {gt_path}") from None
+    jumps = jump_indices(gt_s.timestamps, gt_s.positions_xyz, config.teleport_speed)
+    bounds = [0, *map(int, jumps), gt_s.num_poses]
+    drives = []
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+        a = a + (config.settle_poses if k > 0 else 0)
+        if b - a < config.min_poses:
+            continue
+        g, e = copy.deepcopy(gt_s), copy.deepcopy(est_s)
+        g.reduce_to_ids(np.arange(a, b))
+        e.reduce_to_ids(np.arange(a, b))
+        if g.path_length < config.min_path_m:
+            continue
+        drives.append(_drive_figures(g, e, f"{est.name} {a}-{b}", est_path, gt_path, b - a, config))
+    if not drives:
+        raise EvalError(f"{est_path}: no stretch between resets of {gt_path} is long enough to evaluate")
+    return drives
+
+
+def _drive_figures(gt_s, est_s, label, est_path, gt_path, est_poses: int, config: EvalConfig) -> _Drive:
+    from evo.core import filters, geometry, metrics
+
     est_se3, est_sim3 = copy.deepcopy(est_s), copy.deepcopy(est_s)
     try:
         est_se3.align(gt_s)
@@ -167,7 +205,7 @@ def _evaluate_drive(est_path, gt_path, label: str | None, config: EvalConfig) ->
         "est": str(est_path),
         "gt": str(gt_path),
         "poses": int(gt_s.num_poses),
-        "est_poses": int(est.num_poses),
+        "est_poses": int(est_poses),
         "duration_s": float(gt_s.timestamps[-1] - gt_s.timestamps[0]),
         "path_m": path_m,
         "ape_se3_m": ape_se3,
@@ -196,10 +234,16 @@ def evaluate(
     plot: os.PathLike | str | None = None,
     label: str | None = None,
     max_diff_s: float = 0.01,
+    split_resets: bool = False,
 ) -> dict:
     """The figures of the module's docstring for one drive (``label``: its name in the plot and
-    the dict; default the estimate's file name). ``plot``: also a PNG of the xy paths there."""
-    drive = _evaluate_drive(est_path, gt_path, label, EvalConfig(delta_m=delta_m, max_diff_s=max_diff_s))
+    the dict; default the estimate's file name). ``plot``: also a PNG of the xy paths there.
+    ``split_resets``: the drive cut at the ground truth's resets into stretches, each aligned
+    on its own, pooled as evaluate_many pools drives (its dict)."""
+    config = EvalConfig(delta_m=delta_m, max_diff_s=max_diff_s)
+    if split_resets:
+        return _pooled(_stretches(est_path, gt_path, label, config), delta_m, plot)
+    drive = _evaluate_drive(est_path, gt_path, label, config)
     if plot is not None:
         plot_paths(pathlib.Path(plot), [drive])
     return drive.result
@@ -210,15 +254,25 @@ def evaluate_many(
     delta_m: float = 10.0,
     plot: os.PathLike | str | None = None,
     max_diff_s: float = 0.01,
+    split_resets: bool = False,
 ) -> dict:
     """``{"drives": [evaluate's dict per drive], "total": {...}}`` of ``(est, gt)`` or
     ``(est, gt, label)`` pairs. Each drive is aligned on its own; the total APE and RPE are the
-    RMSE over all drives' errors, path_m, poses and duration_s the sums."""
+    RMSE over all drives' errors, path_m, poses and duration_s the sums. ``split_resets``: each
+    drive's stretches between resets are drives."""
     config = EvalConfig(delta_m=delta_m, max_diff_s=max_diff_s)
     drives = []
     for pair in pairs:
         est, gt, *rest = pair
-        drives.append(_evaluate_drive(est, gt, rest[0] if rest else None, config))
+        label = rest[0] if rest else None
+        if split_resets:
+            drives.extend(_stretches(est, gt, label, config))
+        else:
+            drives.append(_evaluate_drive(est, gt, label, config))
+    return _pooled(drives, delta_m, plot)
+
+
+def _pooled(drives: list[_Drive], delta_m: float, plot) -> dict:
     if not drives:
         raise EvalError("no drives to evaluate")
     path_m = sum(d.result["path_m"] for d in drives)
@@ -299,6 +353,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=pathlib.Path, metavar="OUT.png", help="also a plot of the xy paths")
     parser.add_argument("--json", type=pathlib.Path, metavar="OUT.json", help="also write the figures here")
     parser.add_argument("--label", action="append", metavar="NAME", help="name of the drive (default: EST's name)")
+    parser.add_argument("--split-resets", action="store_true", help="each stretch between vehicle resets a drive")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -311,15 +366,17 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         if len(args.est) == 1:
-            result = evaluate(args.est[0], args.gt[0], args.delta, args.plot, labels[0] if labels else None)
+            result = evaluate(
+                args.est[0], args.gt[0], args.delta, args.plot, labels[0] if labels else None, split_resets=args.split_resets
+            )
         else:
             pairs = [(e, g, *([labels[k]] if labels else [])) for k, (e, g) in enumerate(zip(args.est, args.gt))]
-            result = evaluate_many(pairs, args.delta, args.plot)
+            result = evaluate_many(pairs, args.delta, args.plot, split_resets=args.split_resets)
     except EvalError as error:
         print(f"ssma vo-eval: {error}", file=sys.stderr)
         return 1
     total = result.get("total", result)
-    if total["gt_jumps"]:
+    if total["gt_jumps"] and not args.split_resets:
         print(
             f"ssma vo-eval: warning: the ground truth jumps {total['gt_jumps']} times (vehicle resets, "
             f"{total['gt_jump_m']:.1f} m of path_m): no estimate follows a reset, so the errors across "
