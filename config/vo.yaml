@@ -24,7 +24,7 @@ min_inliers: 20                 # PnP inliers below which tracking is lost
 # ---- initialisation ------------------------------------------------------------------------
 init_parallax_px: 12.0          # px of median flow before the two-view start
 init_min_points: 50             # triangulated points a map starts with
-min_triangulation_deg: 1.0      # ray angle of a new point
+min_triangulation_deg: 0.5      # deg, ray angle of a new point (1.0: 2.6 times the tracking losses)
 still_px: 0.3                   # px of median flow below which the camera did not move (pose held)
 
 # ---- keyframes and bundle adjustment -------------------------------------------------------
@@ -36,10 +36,11 @@ ba_iterations: 8
 huber_px: 1.5                   # px, robust loss of the reprojection residuals
 
 # ---- metric scale --------------------------------------------------------------------------
-ground_max_depth: 12.0          # m ahead: points used for the ground plane
+ground_max_depth: 10.0          # m ahead: points used for the ground plane
 ground_max_tilt_deg: 15.0       # fitted plane's normal off the vehicle's up
 ground_inlier: 0.04             # m, plane inlier distance (RANSAC)
 ground_min_points: 12           # inliers for a plane
+ground_min_parallax_deg: 1.0    # deg, ray angle of a triangulated point used for the plane
 ground_filter_frames: 7         # keyframes whose median camera_height / fitted height rescales the window
 ground_max_step: 0.05           # largest relative scale change at one keyframe
 ground_residuals: false         # also a ground-height residual per point in the BA (ran away on the sim)

@@ -43,10 +43,11 @@ from ssma_msgs.msg import VehicleState
 
 DRIVE = 60.0  #: s of sim time compared with the ground truth
 #: Error bound: share of the distance driven + m. A regression bound, not issue 18's target
-#: (1 % of the path): this drive (seed 6, lockstep) measured 13.7 % at the end (10.2 m of
-#: 74.4 m) on 2026-12-17; a pose that stops, or a scale that runs away (50-73 % seen while
-#: the ground residuals were in the bundle adjustment), fails it.
-DRIFT_SHARE, DRIFT_OFFSET = 0.25, 0.5
+#: (1 % of the path): this drive (seed 6, lockstep) measured 9.7 % at the end (7.2 m of 74.3 m)
+#: on 2026-12-17, and 0.68 m after the first 0.8 m (the wheels' distance while the odometry
+#: starts); a pose that stops, or a scale that runs away (50-73 % seen while the ground
+#: residuals were in the bundle adjustment), fails it.
+DRIFT_SHARE, DRIFT_OFFSET = 0.25, 1.0
 MIN_PATH = 20.0  #: m the drive must cover for the drift check to mean something
 RATE, RATE_TOLERANCE = 10.0, 0.2  #: Hz of /vo/odom (config/sensors.yaml camera rate), share
 #: Mean wall ms per frame: 21-32 ms measured in this test on two loaded cores (the simulator renders

@@ -127,6 +127,7 @@ def test_stages_skip_without_inputs_and_record_failures(tmp_path, monkeypatch):
     stages = Stages(PipelineConfig(), tmp_path)
     assert not stages.lstm() and stages.status["lstm"]["status"] == "skipped"
     assert not stages.map() and "checkpoints" in stages.status["map"]["reason"]
+    assert not stages.vo() and "eval worlds" in stages.status["vo"]["reason"]
     # A real subcommand that fails (no such bag): its exit status and log are kept.
     assert not stages.command("dataset", ["dataset", str(tmp_path / "missing.bag"), "--out", str(tmp_path / "d")])
     failed = stages.status["dataset"]
@@ -148,7 +149,7 @@ def test_report_says_what_is_missing(tmp_path):
     text = write_report(tmp_path, summary).read_text()
     assert "| cnn | skipped | 0 | r |" in text
     assert "| train-11 | 11 | 100 | 2 |" in text
-    assert text.count("Not produced") == 3  # Tables 1, 2 and 3
+    assert text.count("Not produced") == 4  # Tables 1, 2 and 3, the visual odometry
 
 
 def test_the_pipeline_module_keeps_its_names_and_the_command():
@@ -231,7 +232,7 @@ def test_report_words_the_figures_and_kinds_of_its_run(tmp_path):
         "table2": {m: {"cnn": row, "lstm": row, "combined": row} for m in ("weak", "full")},
     }
     text = write_report(tmp_path, summary).read_text()
-    (line,) = [line for line in text.splitlines() if "odometry" in line]
+    (line,) = [line for line in text.splitlines() if "recorded odometry" in line]
     # frame spacing; the eval drives' gaps, threshold, seconds, frames; the train drives' threshold
     assert figures(line) == ["0.25", "3", "0.5", "5.4", "53", "0.5"] and "5.4 s" in line
     assert mask_words("planar") in text and label_words("planar") in text and retrained_words("head") in text

@@ -152,11 +152,11 @@ def test_drives_pool_their_errors(tmp_path, gt_circle):
     assert total["poses"] == 2 * N_CIRCLE + 1001
     se3 = [d["ape_se3_m"] for d in drives]
     counts = [N_CIRCLE, N_CIRCLE, 1001]
-    pooled = math.sqrt(sum(n * e**2 for n, e in zip(counts, se3)) / sum(counts))
+    pooled = math.sqrt(sum(n * e**2 for n, e in zip(counts, se3, strict=False)) / sum(counts))
     assert total["ape_se3_m"] == pytest.approx(pooled, rel=1e-4)
     assert total["ape_se3_pct"] == pytest.approx(100 * pooled / total["path_m"], rel=1e-4)
     segments = [d["rpe_segments"] for d in drives]
-    rpe = math.sqrt(sum(n * d["rpe_10m_pct"] ** 2 for n, d in zip(segments, drives)) / sum(segments))
+    rpe = math.sqrt(sum(n * d["rpe_10m_pct"] ** 2 for n, d in zip(segments, drives, strict=False)) / sum(segments))
     assert total["rpe_10m_pct"] == pytest.approx(rpe, rel=1e-4)
     assert (tmp_path / "p.png").stat().st_size > 10_000
 

@@ -172,7 +172,7 @@ def test_layout_calibration_times_and_ground_truth(bag_path, tmp_path, capsys):
     assert len(base) == len(cam) == FRAMES - 1  # the last frame is after the ground truth ends
     np.testing.assert_allclose(base[:, 0], times[:-1], atol=1e-9)
     np.testing.assert_allclose(cam[:, 0], times[:-1], atol=1e-9)
-    for row_base, row_cam, t in zip(base, cam, times):
+    for row_base, row_cam, t in zip(base, cam, times, strict=False):
         # Between samples 20 ms apart, 10 ms after one: the pose half-way, by position and by angle.
         want_base, want_cam = base_pose(t), base_pose(t) @ MOUNT
         np.testing.assert_allclose(row_base[1:4], want_base[:3, 3], atol=1e-9)

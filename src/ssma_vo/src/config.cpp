@@ -65,6 +65,7 @@ void VoConfig::validate() const {
   check(ground_max_tilt_deg > 0 && ground_max_tilt_deg < 90, "ground_max_tilt_deg", "in (0, 90) deg");
   check(ground_inlier > 0 && ground_inlier <= 10, "ground_inlier", "in (0, 10] m");
   check(ground_min_points >= 3 && ground_min_points <= 1000, "ground_min_points", "in [3, 1000]");
+  check(ground_min_parallax_deg >= 0 && ground_min_parallax_deg < 45, "ground_min_parallax_deg", "in [0, 45) deg");
   check(ground_filter_frames >= 1 && ground_filter_frames <= 100, "ground_filter_frames", "in [1, 100] keyframes");
   check(ground_max_step > 0 && ground_max_step <= 1, "ground_max_step", "in (0, 1]");
   check(ground_sigma > 0 && ground_sigma <= 10, "ground_sigma", "in (0, 10] m");

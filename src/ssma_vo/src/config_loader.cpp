@@ -72,6 +72,7 @@ VoConfig loadVoConfig(const YAML::Node& root, const std::set<std::string>& other
   r.number("ground_max_tilt_deg", &c.ground_max_tilt_deg, 0.1, 89.0);
   r.positive("ground_inlier", &c.ground_inlier, 10.0);
   r.integer("ground_min_points", &c.ground_min_points, 3, 1000);
+  r.number("ground_min_parallax_deg", &c.ground_min_parallax_deg, 0.0, 44.9);
   r.integer("ground_filter_frames", &c.ground_filter_frames, 1, 100);
   r.positive("ground_max_step", &c.ground_max_step, 1.0);
   r.boolean("ground_residuals", &c.ground_residuals);

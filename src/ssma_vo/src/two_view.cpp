@@ -9,7 +9,7 @@ namespace ssma_vo::detail {
 
 bool triangulate(const Eigen::Isometry3d& odom_to_a, const Eigen::Isometry3d& odom_to_b, const Eigen::Vector2d& uv_a,
                  const Eigen::Vector2d& uv_b, const PinholeCamera& camera, double min_parallax_deg, double max_px,
-                 Eigen::Vector3d* X) {
+                 Eigen::Vector3d* X, double* parallax_deg) {
   const Eigen::Vector3d ra = odom_to_a.linear() * ray(camera, uv_a);
   const Eigen::Vector3d rb = odom_to_b.linear() * ray(camera, uv_b);
   const double cos_parallax = ra.dot(rb);
@@ -29,6 +29,7 @@ bool triangulate(const Eigen::Isometry3d& odom_to_a, const Eigen::Isometry3d& od
     if ((project(camera, pc) - uv).norm() > max_px) return false;
   }
   *X = p;
+  if (parallax_deg) *parallax_deg = std::acos(std::clamp(cos_parallax, -1.0, 1.0)) * 180.0 / M_PI;
   return true;
 }
 

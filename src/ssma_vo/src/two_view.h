@@ -28,9 +28,10 @@ TwoViewResult initialise(const std::vector<Eigen::Vector2d>& uv1, const std::vec
 /// Linear triangulation of one point seen at undistorted pixels `uv_a`, `uv_b` by cameras
 /// with poses `odom_to_a`, `odom_to_b`; false when the rays are closer to parallel than
 /// `min_parallax_deg`, the point is behind a camera or a reprojection error exceeds `max_px`.
+/// `parallax_deg`, when given, gets the rays' angle.
 bool triangulate(const Eigen::Isometry3d& odom_to_a, const Eigen::Isometry3d& odom_to_b, const Eigen::Vector2d& uv_a,
                  const Eigen::Vector2d& uv_b, const PinholeCamera& camera, double min_parallax_deg, double max_px,
-                 Eigen::Vector3d* X);
+                 Eigen::Vector3d* X, double* parallax_deg = nullptr);
 
 /// Pixel of a camera-frame point (z forward).
 inline Eigen::Vector2d project(const PinholeCamera& c, const Eigen::Vector3d& p) {

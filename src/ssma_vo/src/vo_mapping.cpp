@@ -203,7 +203,8 @@ double VisualOdometry::Impl::fitGround(Keyframe& kf) {
   const Eigen::Isometry3d c2w = kf.odom_to_camera.inverse();
   for (const auto& o : kf.observations) {
     auto it = points.find(o.point);
-    if (it == points.end()) continue;
+    // Points from narrow ray angles have depths too uncertain for the plane (they bias it).
+    if (it == points.end() || it->second.parallax_deg < config.ground_min_parallax_deg) continue;
     cam.push_back(c2w * it->second.X);
     ids.push_back(o.point);
   }
@@ -239,11 +240,14 @@ void VisualOdometry::Impl::addKeyframe(double stamp, Eigen::Isometry3d* now) {
     auto birth = std::find_if(window.begin(), window.end(), [&](const Keyframe& k) { return k.id == t.birth_kf; });
     if (birth == window.end()) continue;
     Eigen::Vector3d X;
-    if (!detail::triangulate(birth->odom_to_camera, *now, t.birth_uv, uv, camera, config.min_triangulation_deg, max_px, &X))
+    double parallax = 0;
+    if (!detail::triangulate(birth->odom_to_camera, *now, t.birth_uv, uv, camera, config.min_triangulation_deg, max_px, &X,
+                             &parallax))
       continue;
     const int id = next_point++;
     MapPoint mp;
     mp.X = X;
+    mp.parallax_deg = parallax;
     points.emplace(id, mp);
     t.point = id;
     birth->observations.push_back({id, t.birth_uv});

@@ -12,6 +12,7 @@ struct MapPoint {
   Eigen::Vector3d X = Eigen::Vector3d::Zero();
   bool ground = false;  //!< inlier of a keyframe's ground plane (its height residual is in the BA)
   int ground_kf = -1;   //!< that keyframe
+  double parallax_deg = 90;  //!< angle between the rays it was triangulated from (90: put on the ground plane)
 };
 
 /// A keyframe: its camera pose and the map points it saw.

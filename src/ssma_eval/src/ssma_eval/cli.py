@@ -21,7 +21,11 @@ class Command:
 
 COMMANDS = (
     Command("scenario", "ssma_eval.pipeline", "the whole paper headless: collect, train, evaluate, report"),
-    Command("collect", "ssma_eval.scenario", "one headless collection run (sim and driver in lockstep, its bag) into results/"),
+    Command(
+        "collect",
+        "ssma_eval.scenario",
+        "one headless collection run (sim and driver in lockstep, its bag) into results/",
+    ),
     Command("summary", "ssma_eval.bag_summary", "summarize the simulated run in a bag"),
     Command("bag-hash", "ssma_eval.bag_hash", "per-topic content hashes of a bag (same seed, same hashes)"),
     Command("dataset", "ssma_learning.offline.dataset_command", "labeled proprioceptive windows from sim bags"),
@@ -31,9 +35,9 @@ COMMANDS = (
     Command("map-eval", "ssma_eval.map_eval", "Table 3: CNN, LSTM and combined maps of a run against its ground truth"),
     Command("train-ssl", "ssma_learning.offline.ssl_command", "self-supervised BEV head from LSTM labels of a drive"),
     Command("soak", "ssma_eval.soak", "hours of the online stack: memory, rates, restarts, loadable saves"),
-    Command("vo", "ssma_eval.vo_command", "monocular visual odometry over a folder of frames (KITTI or TUM layout): a TUM trajectory"),
-    Command("vo-export", "ssma_eval.vo_export", "a simulator bag's camera frames in the KITTI odometry layout, with ground truth"),
-    Command("vo-eval", "ssma_eval.vo_eval", "APE (SE(3), Sim(3)) and RPE per 10 m of a TUM trajectory against ground truth (evo)"),
+    Command("vo", "ssma_eval.vo_command", "monocular visual odometry over a KITTI or TUM folder: a TUM trajectory"),
+    Command("vo-export", "ssma_eval.vo_export", "a bag's camera frames in the KITTI layout, with ground truth"),
+    Command("vo-eval", "ssma_eval.vo_eval", "APE (SE(3), Sim(3)) and RPE per 10 m of a TUM trajectory (evo)"),
     Command("score-lstm", "ssma_learning.offline.lstm_score_command", "LSTM estimates of drives against ground truth"),
 )
 

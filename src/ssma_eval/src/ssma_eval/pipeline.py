@@ -24,12 +24,15 @@ inputs are missing is skipped with the reason, and the report says what is missi
                  extractor: Table 2's combined columns, the learning-speed plot
 6. ``lstm-score`` ``ssma score-lstm`` on the eval worlds: Table 2's supervised-LSTM columns
 7. ``map``       ``ssma map-eval`` on the first eval world: Table 3, maps against the ground truth
-8. ``report``    report.md and summary.json
+8. ``vo``        ``ssma vo-export``, ``vo`` and ``vo-eval`` of the eval worlds: monocular visual
+                 odometry against the ground truth (vo/vo.json, vo/vo.png; issue 18)
+9. ``report``    report.md and summary.json
 
 This module is the command (its options, and run_pipeline, which runs the stages and writes
 summary.json and report.md); the parts are modules of their own: scenario_stages
-(PipelineConfig, QUICK, Stages), scenario_results (summary.json's figures) and
-scenario_report (report.md). Their public names are importable from here too.
+(PipelineConfig, QUICK, Stages), scenario_results (summary.json's figures), scenario_report
+(report.md) and scenario_vo (the vo stage's steps and figures). Their public names are
+importable from here too.
 """
 
 from __future__ import annotations
@@ -94,6 +97,9 @@ def run_pipeline(config: PipelineConfig, results: pathlib.Path | None = None) ->
         stages.ssl()
         stages.lstm_score()
         stages.map()
+        # Last: it needs only the eval bags and no stage uses its poses, so the paper's stages
+        # run as before and a VO problem cannot hold them up.
+        stages.vo()
     except KeyboardInterrupt:
         print("\nssma scenario: interrupted", file=sys.stderr)
         stages.status["interrupted"] = {"status": "failed", "wall_s": 0.0, "reason": "interrupted"}

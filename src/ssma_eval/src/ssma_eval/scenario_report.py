@@ -1,6 +1,6 @@
 """The scenario's report.md: write_report, Table 2 in Markdown (table2_markdown), and the
 words for the figures of :mod:`ssma_eval.scenario_results` (pose_gap_words, mask_words,
-label_words, retrained_words)."""
+label_words, retrained_words), and the vo stage's section (vo_section, vo_verdicts)."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from ssma_eval.scenario_results import (
     retrain_kind,
     snapshot_order,
 )
+from ssma_eval.scenario_vo import TARGETS, targets_met
 
 
 def _cell(v) -> str:
@@ -121,6 +122,81 @@ def map_snapshot_section(run_dir: pathlib.Path) -> list[str]:
         f"![rviz: learned map (combined) beside the ground truth]({relpath(run_dir, shot)})\n",
         f"*{caption}*\n",
     ]
+
+
+def _vo_cells(row: dict) -> str:
+    def num(key: str, fmt: str) -> str:
+        return "—" if row.get(key) is None else format(row[key], fmt)
+
+    return (
+        f"{num('path_m', '.0f')} | {num('ape_se3_m', '.2f')} | {num('ape_se3_pct', '.2f')} | "
+        f"{num('ape_sim3_m', '.2f')} | {num('ape_sim3_pct', '.2f')} | {num('rpe_10m_pct', '.2f')} | "
+        f"{row.get('lost_frames', '—')} of {row.get('frames', '—')} | {num('lost_frames_pct', '.2f')} | "
+        f"{num('ms_per_frame', '.2f')} |"
+    )
+
+
+#: TARGETS' keys, as the report names them
+VO_TARGET_NAMES = {
+    "ape_se3_pct": "APE SE(3)",
+    "ape_sim3_pct": "APE Sim(3)",
+    "lost_frames_pct": "frames lost",
+    "ms_per_frame": "ms a frame",
+}
+
+
+def vo_verdicts(vo: dict) -> str:
+    """Each target met, or missed by which of the pooled figures ("all") and the drives."""
+    rows = [("all", targets_met(vo))] + [(d["world"], targets_met(d)) for d in vo.get("drives") or []]
+    words = []
+    for key, name in VO_TARGET_NAMES.items():
+        missed = [world for world, met in rows if met[key] is False]
+        if missed:
+            words.append(f"{name} **missed** ({', '.join(missed)})")
+        else:
+            words.append(f"{name} {'not measured' if all(met[key] is None for _, met in rows) else 'met'}")
+    return ", ".join(words)
+
+
+def vo_section(run_dir: pathlib.Path, vo: dict | None) -> list[str]:
+    """The vo stage's table (per drive and pooled, against the issue's targets) and plot."""
+    r = ["## Visual odometry on the evaluation drives\n"]
+    if not vo:
+        return r + ["Not produced (see the vo stage).\n"]
+    size = vo.get("image_size")
+    r.append(
+        "Monocular visual odometry (`vo_run`, vo_node's core) on the evaluation drives' camera frames"
+        + (f" ({size[0]}x{size[1]})" if size else "")
+        + ", metric scale from the ground plane under the camera's height (config/sensors.yaml's mount "
+        "and the wheel radius), against the camera's ground truth. The simulator teleports the vehicle "
+        "when it gives up on a drive, and no odometry follows a teleport: each stretch between resets "
+        f"({vo.get('stretches')} long enough to evaluate) is aligned on its own and their errors pooled. APE: "
+        "RMSE of the position error after SE(3) alignment (the metric result) and after Sim(3) (the scale "
+        "fitted), in percent of the path of the stretches pooled (so it falls as stretches and drives are "
+        "pooled: the targets are judged on every drive as well); RPE: per 10 m of path; lost: frames "
+        "initialising, lost or rejected; ms: vo_run's mean per frame, one core.\n"
+    )
+    r.append(
+        "| drive | path m | APE SE(3) m | SE(3) % | APE Sim(3) m | Sim(3) % | RPE per 10 m % | lost frames "
+        "| lost % | ms a frame |"
+    )
+    r.append("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for row in vo.get("drives") or []:
+        r.append(f"| {row['world']} | " + _vo_cells(row))
+    r.append("| **all** | " + _vo_cells(vo))
+    r.append(
+        f"| target | | | <= {TARGETS['ape_se3_pct']:g} | | <= {TARGETS['ape_sim3_pct']:g} | | "
+        f"| <= {TARGETS['lost_frames_pct']:g} | <= {TARGETS['ms_per_frame']:g} |\n"
+    )
+    r.append(f"Targets: {vo_verdicts(vo)}.\n")
+    r.append(
+        "The poses of every other stage (BEV projection, label projection, mapping) are still the "
+        "simulator's ground truth: no stage uses the visual odometry yet.\n"
+    )
+    plot = run_dir / "vo" / "vo.png"
+    if plot.is_file():
+        r.append(f"![visual odometry against the ground truth]({relpath(run_dir, plot)})\n")
+    return r
 
 
 def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
@@ -238,6 +314,7 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
     else:
         r.append("Not produced (see the map stage).\n")
     r.extend(map_snapshot_section(run_dir))
+    r.extend(vo_section(run_dir, summary.get("vo")))
     snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"), key=snapshot_order)
     if snaps:
         r.append("## rviz snapshots of the self-supervised drive\n")

@@ -1,7 +1,7 @@
 """The figures of a scenario run, read from its stages' files: summary.json's parts
-(collect_results, collection_summary, fingerprint), the paper's Table 2 (PAPER_TABLE2), and
-what the report words (pose_gaps, mask_kind, label_kind, retrain_kind). No wording here:
-that is :mod:`ssma_eval.scenario_report`'s."""
+(collect_results, collection_summary, fingerprint, vo_results), the paper's Table 2
+(PAPER_TABLE2), and what the report words (pose_gaps, mask_kind, label_kind, retrain_kind).
+No wording here: that is :mod:`ssma_eval.scenario_report`'s."""
 
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ import json
 import pathlib
 import subprocess
 from typing import TYPE_CHECKING, NamedTuple
+
+from ssma_eval.scenario_vo import vo_summary
 
 if TYPE_CHECKING:
     from ssma_eval.scenario_stages import PipelineConfig
@@ -127,7 +129,24 @@ def collect_results(run_dir: pathlib.Path) -> dict:
     table3 = read_json(run_dir / "map" / "table3.json")
     if table3:
         out["table3"] = {k: table3.get(k) for k in ("cnn", "lstm", "combined")}
+    vo = vo_results(run_dir / "vo")
+    if vo:
+        out["vo"] = vo
     return out
+
+
+def vo_results(vo_dir: pathlib.Path) -> dict | None:
+    """summary.json's ``vo`` (:func:`~ssma_eval.scenario_vo.vo_summary`) from the vo stage's files:
+    the pooled vo.json and, per drive, <world>/stats.json and <world>/eval.json; None without vo.json."""
+    pooled = read_json(vo_dir / "vo.json")
+    if not pooled or "total" not in pooled:
+        return None
+    drives = []
+    for world in sorted(d for d in vo_dir.iterdir() if d.is_dir()):
+        stats, evaluation = read_json(world / "stats.json"), read_json(world / "eval.json")
+        if stats and evaluation:
+            drives.append((world.name, stats, evaluation.get("total", evaluation)))
+    return vo_summary(drives, pooled["total"])
 
 
 PAPER_TABLE2 = {

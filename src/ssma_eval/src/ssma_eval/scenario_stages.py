@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import os
 import pathlib
 import subprocess
 import sys
@@ -13,6 +14,9 @@ import time
 
 from ssma_eval.paths import repo_root
 from ssma_eval.scenario import ScenarioConfig, collect_run
+from ssma_eval.scenario_vo import VoStageConfig, camera_height, delete_frames, vo_steps
+from ssma_eval.vo_command import vo_run_binary
+from ssma_learning.config import ConfigError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -302,3 +306,22 @@ class Stages:
         if self.config.snapshots:
             argv.append("--snapshots")  # rviz: the combined map beside the ground truth
         return self.command("map", argv)
+
+    # -- 8. visual odometry ----------------------------------------------------------
+    def vo(self, config: VoStageConfig = VoStageConfig()) -> bool:
+        """Needs only the eval worlds' bags: the VO is scored, no other stage uses its poses."""
+        evals = self.worlds("eval")
+        if not evals:
+            return self.skip("vo", "needs collected eval worlds")
+        if not os.access(vo_run_binary(), os.X_OK):
+            return self.skip("vo", f"{vo_run_binary()} is not built (make setup)")
+        try:
+            height = camera_height(self.root)
+        except ConfigError as err:
+            return self._record("vo", "failed", time.monotonic(), reason=str(err))
+        out = self.run_dir / "vo"
+        try:
+            return self.command("vo", *vo_steps(evals, out, height, config, self.root / "config" / "vo.yaml"))
+        finally:
+            if not config.keep_frames:
+                delete_frames(out)

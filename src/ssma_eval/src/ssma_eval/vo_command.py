@@ -18,12 +18,18 @@ def vo_run_binary() -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--images", required=True, help="KITTI layout (image_0/ or image_2/, times.txt, calib.txt) or TUM layout (rgb.txt, rgb/)")
-    parser.add_argument("--intrinsics", help="calib.txt, intrinsics YAML or ROS camera_info YAML (default: DIR/calib.txt or DIR/camera.yaml)")
+    layouts = "KITTI layout (image_0/ or image_2/, times.txt, calib.txt) or TUM layout (rgb.txt, rgb/)"
+    parser.add_argument("--images", required=True, help=layouts)
+    parser.add_argument(
+        "--intrinsics", help="calib.txt, intrinsics YAML or a camera_info YAML (default DIR/calib.txt, DIR/camera.yaml)"
+    )
     parser.add_argument("--camera-height", type=float, required=True, help="m of the camera above the ground")
     parser.add_argument("--camera-pitch", type=float, help="downward pitch of the camera, deg (default 0)")
-    parser.add_argument("--scale", choices=("ground", "wheel", "both", "none"), help="where metric scale comes from (default ground)")
+    parser.add_argument(
+        "--scale", choices=("ground", "wheel", "both", "none"), help="where metric scale comes from (default ground)"
+    )
     parser.add_argument("--out", required=True, help="the TUM trajectory to write")
+    parser.add_argument("--config", help="the odometry's parameters (config/vo.yaml); the flags override it")
     parser.add_argument("--stats", help="the run's figures as JSON")
     parser.add_argument("--max-frames", type=int, help="the first N frames only")
     parser.add_argument("--quiet", action="store_true", help="no progress and no summary")
@@ -31,8 +37,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def command_line(args: argparse.Namespace) -> list[str]:
     cmd = [vo_run_binary(), "--images", args.images, "--camera-height", str(args.camera_height), "--out", args.out]
-    for flag, value in (("--intrinsics", args.intrinsics), ("--camera-pitch", args.camera_pitch), ("--scale", args.scale),
-                        ("--stats", args.stats), ("--max-frames", args.max_frames)):
+    optional = {
+        "--intrinsics": args.intrinsics,
+        "--camera-pitch": args.camera_pitch,
+        "--scale": args.scale,
+        "--config": args.config,
+        "--stats": args.stats,
+        "--max-frames": args.max_frames,
+    }
+    for flag, value in optional.items():
         if value is not None:
             cmd += [flag, str(value)]
     if args.quiet:

@@ -57,6 +57,7 @@ class EvalConfig:
 @dataclasses.dataclass
 class _Drive:
     """One drive's figures and the error samples that totals pool."""
+
     result: dict
     se3_err: np.ndarray
     sim3_err: np.ndarray
@@ -131,8 +132,7 @@ def _evaluate_drive(est_path, gt_path, label: str | None, config: EvalConfig) ->
         gt_s, est_s = sync.associate_trajectories(gt, est, max_diff=config.max_diff_s)
     except sync.SyncException:
         raise EvalError(
-            f"no pose of {est_path} ({_span(est)}) is within {config.max_diff_s} s of one of "
-            f"{gt_path} ({_span(gt)})"
+            f"no pose of {est_path} ({_span(est)}) is within {config.max_diff_s} s of one of {gt_path} ({_span(gt)})"
         ) from None
     if gt_s.num_poses < 3:
         raise EvalError(f"only {gt_s.num_poses} poses of {est_path} pair with {gt_path}: too few to align")
@@ -153,7 +153,7 @@ def _stretches(est_path, gt_path, label: str | None, config: EvalConfig) -> list
     jumps = jump_indices(gt_s.timestamps, gt_s.positions_xyz, config.teleport_speed)
     bounds = [0, *map(int, jumps), gt_s.num_poses]
     drives = []
-    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
         a = a + (config.settle_poses if k > 0 else 0)
         if b - a < config.min_poses:
             continue
@@ -308,14 +308,16 @@ def _figures(r: dict, which: str) -> str:
 
 def plot_paths(path: pathlib.Path, drives: list[_Drive]) -> None:
     """A PNG of each drive's xy paths (ground truth, SE(3)- and Sim(3)-aligned estimate), one panel
-    a drive, written whole or not at all."""
+    a drive in rows of 4, written whole or not at all."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(7 * len(drives), 7), layout="constrained")
+    cols = min(len(drives), 4)  # rows of at most 4 panels: a report page stays readable
+    rows = -(-len(drives) // cols)
+    fig = Figure(figsize=(5 * cols, 5 * rows), layout="constrained")
     FigureCanvasAgg(fig)
     for k, drive in enumerate(drives):
-        ax = fig.add_subplot(1, len(drives), k + 1)
+        ax = fig.add_subplot(rows, cols, k + 1)
         r = drive.result
         xy = {name: np.insert(v, drive.jumps, np.nan, axis=0) for name, v in drive.xy.items()}
         resets = f", {r['gt_jumps']} resets not drawn" if r["gt_jumps"] else ""
@@ -335,7 +337,7 @@ def plot_paths(path: pathlib.Path, drives: list[_Drive]) -> None:
         ax.set_ylabel("y (m)")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize="small")
+        ax.legend(loc="best", fontsize="x-small")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     fig.savefig(tmp, dpi=110, format="png")
@@ -366,11 +368,11 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         if len(args.est) == 1:
-            result = evaluate(
-                args.est[0], args.gt[0], args.delta, args.plot, labels[0] if labels else None, split_resets=args.split_resets
-            )
+            label = labels[0] if labels else None
+            result = evaluate(args.est[0], args.gt[0], args.delta, args.plot, label, split_resets=args.split_resets)
         else:
-            pairs = [(e, g, *([labels[k]] if labels else [])) for k, (e, g) in enumerate(zip(args.est, args.gt))]
+            drives = enumerate(zip(args.est, args.gt, strict=True))
+            pairs = [(e, g, *([labels[k]] if labels else [])) for k, (e, g) in drives]
             result = evaluate_many(pairs, args.delta, args.plot, split_resets=args.split_resets)
     except EvalError as error:
         print(f"ssma vo-eval: {error}", file=sys.stderr)

@@ -15,7 +15,8 @@ compares against:
   are reported by the frame after them: no VO follows a teleport.
 - ``wheel_speed.txt``: ``stamp speed`` at each frame, the wheels' mean speed from
   /vehicle/state's wheel_rpm and config/vehicle.yaml's wheel_radius (wheel odometry: it
-  slips; vo_run reads it for ``--scale wheel|both`` and to propagate lost frames).
+  slips; vo_run reads it for ``--scale wheel|both`` and to propagate lost frames);
+- ``imu.txt``: ``stamp wx wy wz``, /imu/data's rates in base_link (vo_run: the rotation prior).
 
 ``--start S --duration D`` export the frames recorded from S s into the bag for D s (bag time,
 as ``rosbag play -s S -u D``). Text files are written whole or not at all (a temporary beside
@@ -37,6 +38,16 @@ import numpy as np
 import yaml
 
 from ssma_eval.bag_summary import SummaryConfig
+from ssma_eval.vo_files import (  # noqa: F401 - part of this module's interface (tests, vo_eval)
+    _w_positive,
+    calib_text,
+    imu_text,
+    interpolate_poses,
+    jump_indices,
+    tum_text,
+    wheel_speed_text,
+    write_text_atomic,
+)
 from ssma_learning.ros.bag_source import BagReadError, open_bag, transform_matrix
 from ssma_learning.vehicle import load_vehicle
 
@@ -59,6 +70,7 @@ class ExportConfig:
     info_topic: str = "/camera/camera_info"
     odom_topic: str = "/ground_truth/odom"
     state_topic: str = "/vehicle/state"
+    imu_topic: str = "/imu/data"
     base_frame: str = "base_link"
     #: s of ground truth read either side of the exported window, so that its first and last
     #: frames have samples around them
@@ -88,65 +100,6 @@ class ExportResult:
     first_stamp: float  #: s
     last_stamp: float  #: s
     seconds: float  #: wall time of the export
-
-
-def write_text_atomic(path: pathlib.Path, text: str | bytes, sync: bool = True) -> None:
-    """``path`` holds the old contents or ``text``, never a part: a temporary beside it (fsynced
-    unless ``sync`` is False), then os.replace, atomic within a directory."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(text.encode() if isinstance(text, str) else text)
-        if sync:
-            f.flush()
-            os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def interpolate_poses(t_src, xyz, quat_xyzw, t) -> tuple[np.ndarray, np.ndarray]:
-    """(inside, poses): the mask of the stamps ``t`` within the samples' span and the 4x4 poses at
-    those stamps, position linear and rotation slerp between the two samples around each. The
-    samples need not be sorted; of samples with the same stamp the first is used."""
-    from scipy.spatial.transform import Rotation, Slerp
-
-    t_src, xyz, quat = np.asarray(t_src, float), np.asarray(xyz, float), np.asarray(quat_xyzw, float)
-    t = np.asarray(t, float)
-    order = np.argsort(t_src, kind="stable")
-    t_src, first = np.unique(t_src[order], return_index=True)
-    xyz, quat = xyz[order][first], quat[order][first]
-    if len(t_src) < 2:
-        return np.zeros(len(t), bool), np.zeros((0, 4, 4))
-    inside = (t >= t_src[0]) & (t <= t_src[-1])
-    tq = t[inside]
-    poses = np.tile(np.eye(4), (len(tq), 1, 1))
-    poses[:, :3, 3] = np.column_stack([np.interp(tq, t_src, xyz[:, k]) for k in range(3)])
-    if len(tq):
-        poses[:, :3, :3] = Slerp(t_src, Rotation.from_quat(quat))(tq).as_matrix()
-    return inside, poses
-
-
-def _w_positive(q: np.ndarray) -> np.ndarray:
-    """Quaternions (x, y, z, w) signed so that w >= 0 (q and -q are the same rotation)."""
-    return q * np.where(q[..., 3:] < 0, -1.0, 1.0)
-
-
-def tum_text(stamps, poses) -> str:
-    """TUM lines ``t x y z qx qy qz qw`` of 4x4 ``poses``."""
-    from scipy.spatial.transform import Rotation
-
-    poses = np.asarray(poses, float).reshape(-1, 4, 4)
-    if not len(poses):
-        return ""
-    q = _w_positive(Rotation.from_matrix(poses[:, :3, :3]).as_quat())
-    rows = np.column_stack((np.asarray(stamps, float), poses[:, :3, 3], q))
-    return "".join(" ".join(f"{v:.9f}" for v in row) + "\n" for row in rows)
-
-
-def calib_text(K: np.ndarray) -> str:
-    """KITTI calib.txt: P0..P3, all the projection of the one camera (no baseline)."""
-    p = np.zeros((3, 4))
-    p[:, :3] = K
-    numbers = " ".join(f"{v:.12e}" for v in p.ravel())
-    return "".join(f"P{i}: {numbers}\n" for i in range(4))
 
 
 def image_arrays(msg, colour: bool) -> tuple[np.ndarray, np.ndarray | None]:
@@ -231,14 +184,6 @@ def camera_yaml(camera: CameraGeometry, base_frame: str) -> str:
     return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
 
 
-def jump_indices(t, xyz, max_speed: float) -> np.ndarray:
-    """Indices of the poses reached from the one before faster than ``max_speed`` (m/s): vehicle
-    resets. 5 cm of slack keeps a pose stamped at the same time as the one before."""
-    t, xyz = np.asarray(t, float), np.asarray(xyz, float).reshape(len(t), -1)
-    steps = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
-    return np.flatnonzero(steps > max_speed * np.diff(t) + 0.05) + 1
-
-
 class _Progress:
     """A tqdm bar when tqdm imports, else a line on stderr every 10 %."""
 
@@ -263,10 +208,10 @@ class _Progress:
             self.bar.close()
 
 
-def _write_frames(bag, bag_path, folders, window, config: ExportConfig) -> tuple[list, list, list]:
+def _write_frames(bag, bag_path, folders, window, config: ExportConfig) -> tuple[list, list, list, list]:
     """Writes the frames recorded in [lo, hi) as PNGs into ``folders`` (grey, colour or None);
-    returns their stamps, the odometry rows (t, x, y, z, qx, qy, qz, qw) and the wheel rows
-    (t, mean wheel rpm) within the margin."""
+    returns their stamps, the odometry rows (t, x, y, z, qx, qy, qz, qw), the wheel rows
+    (t, mean wheel rpm) and the gyro rows (t, wx, wy, wz, frame) within the margin."""
     import cv2
     import rospy
 
@@ -274,12 +219,16 @@ def _write_frames(bag, bag_path, folders, window, config: ExportConfig) -> tuple
     span = {"start_time": rospy.Time.from_sec(max(lo - margin, bag.get_start_time()))}
     if math.isfinite(hi):
         span["end_time"] = rospy.Time.from_sec(hi + margin)
-    stamps, odom, wheels = [], [], []
+    stamps, odom, wheels, gyro = [], [], [], []
     progress = _Progress(expected, f"vo-export {bag_path.name}")
-    topics = [config.image_topic, config.odom_topic, config.state_topic]
+    topics = [config.image_topic, config.odom_topic, config.state_topic, config.imu_topic]
     try:
         for topic, msg, recorded in _messages(bag, bag_path, topics=topics, **span):
-            if topic == config.state_topic:
+            if topic == config.imu_topic:
+                w = msg.angular_velocity
+                if all(math.isfinite(v) for v in (w.x, w.y, w.z)):
+                    gyro.append((msg.header.stamp.to_sec(), w.x, w.y, w.z, msg.header.frame_id))
+            elif topic == config.state_topic:
                 rpm = np.asarray(msg.wheel_rpm, float)
                 if rpm.size and np.all(np.isfinite(rpm)):
                     wheels.append((msg.header.stamp.to_sec(), float(rpm.mean())))
@@ -294,25 +243,28 @@ def _write_frames(bag, bag_path, folders, window, config: ExportConfig) -> tuple
                     images = image_arrays(msg, colour=folders[1] is not None)
                 except ExportError as err:
                     raise ExportError(f"{bag_path}: frame {len(stamps)} ({config.image_topic}): {err}") from None
-                for folder, img in zip(folders, images):
+                for folder, img in zip(folders, images, strict=True):
                     if folder is not None:  # not fsynced: times.txt, written last, marks a whole export
                         write_text_atomic(folder / f"{len(stamps):06d}.png", cv2.imencode(".png", img)[1], sync=False)
                 stamps.append(msg.header.stamp.to_sec())
                 progress.update()
     finally:
         progress.close()
-    return stamps, odom, wheels
+    return stamps, odom, wheels, gyro
 
 
-def wheel_speed_text(t: np.ndarray, wheels: list, wheel_radius: float) -> str:
-    """``stamp speed`` a line: the wheels' mean speed (m/s, signed; wheel odometry, which slips)
-    at each frame stamp, interpolated between the /vehicle/state samples around it."""
-    w = np.asarray(wheels, float).reshape(-1, 2)
-    if len(w) < 2:
-        return ""
-    speed = np.interp(t, w[:, 0], w[:, 1]) * 2.0 * math.pi / 60.0 * wheel_radius
-    inside = (t >= w[0, 0]) & (t <= w[-1, 0])
-    return "".join(f"{s:.9f} {v:.6f}\n" for s, v in zip(t[inside], speed[inside]))
+def _static_rotation(bag, path: pathlib.Path, base: str, frame: str) -> np.ndarray:
+    """The rotation of ``frame`` in ``base`` from /tf_static (identity when ``frame`` is ``base``
+    or has no chain to it: the simulator's imu_link is not rotated)."""
+    edges = {}
+    for _, msg, _ in _messages(bag, path, topics=["/tf_static"]):
+        for tf in msg.transforms:
+            edges[tf.child_frame_id] = (tf.header.frame_id, transform_matrix(tf.transform))
+    R = np.eye(3)
+    while frame and frame != base and frame in edges:
+        parent, m = edges[frame]
+        R, frame = m[:3, :3] @ R, parent
+    return R if frame in ("", base) else np.eye(3)
 
 
 def export_bag(
@@ -344,7 +296,8 @@ def export_bag(
         for folder in filter(None, folders):
             folder.mkdir(parents=True, exist_ok=True)
         (out / "times.txt").unlink(missing_ok=True)
-        stamps, odom, wheels = _write_frames(bag, bag_path, folders, (lo, hi, min(expected, count)), config)
+        stamps, odom, wheels, gyro = _write_frames(bag, bag_path, folders, (lo, hi, min(expected, count)), config)
+        imu_rotation = _static_rotation(bag, bag_path, config.base_frame, gyro[0][4] if gyro else "")
     if not stamps:
         window = f"from {start} s into the bag" + ("" if duration is None else f" for {duration} s")
         raise ExportError(f"{bag_path}: no {config.image_topic} frames {window}")
@@ -368,6 +321,7 @@ def export_bag(
     write_text_atomic(out / "calib.txt", calib_text(camera.K))
     write_text_atomic(out / "camera.yaml", camera_yaml(camera, config.base_frame))
     write_text_atomic(out / "wheel_speed.txt", wheel_speed_text(t, wheels, load_vehicle().wheel_radius))
+    write_text_atomic(out / "imu.txt", imu_text(gyro, imu_rotation))
     write_text_atomic(out / "times.txt", "".join(f"{s:.9f}\n" for s in t))
     resets = np.flatnonzero(inside)[jump_indices(t[inside], base[:, :3, 3], config.teleport_speed)]
     gt_span = (float(odom[:, 0].min()), float(odom[:, 0].max())) if len(odom) else None

@@ -46,7 +46,7 @@ struct VoConfig {
 
   double init_parallax_px = 12;      //!< median flow before two-view initialisation
   int init_min_points = 50;          //!< triangulated points a map starts with
-  double min_triangulation_deg = 1.0;//!< ray angle of a new point
+  double min_triangulation_deg = 0.5;//!< ray angle of a new point
   double still_px = 0.3;             //!< median flow below which the camera did not move
 
   double keyframe_parallax_px = 14;  //!< median flow since the last keyframe for a new one
@@ -56,10 +56,11 @@ struct VoConfig {
   int ba_iterations = 8;
   double huber_px = 1.5;
 
-  double ground_max_depth = 12.0;    //!< m ahead: points used for the ground plane
+  double ground_max_depth = 10.0;    //!< m ahead: points used for the ground plane
   double ground_max_tilt_deg = 15.0; //!< fitted plane's normal off the vehicle's up
   double ground_inlier = 0.04;       //!< m: plane inlier distance (RANSAC)
   int ground_min_points = 12;        //!< inliers for a plane
+  double ground_min_parallax_deg = 1.0;  //!< ray angle of a triangulated point used for the plane
   /// Scale from the ground: at each keyframe, the median of the last ground_filter_frames
   /// ratios camera_height / fitted height rescales the window about the newest keyframe, by
   /// at most ground_max_step; the bundle adjustment then keeps its two oldest keyframes.

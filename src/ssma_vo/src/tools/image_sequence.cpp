@@ -238,4 +238,34 @@ std::vector<double> readWheelSpeeds(const std::string& dir, const std::vector<do
   return out;
 }
 
+std::vector<Eigen::Vector3d> readGyroRates(const std::string& dir, const std::vector<double>& stamps) {
+  const fs::path path = fs::path(dir) / "imu.txt";
+  std::ifstream in(path);
+  if (!in) return {};
+  std::vector<std::pair<double, Eigen::Vector3d>> rows;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream fields(line);
+    double t;
+    Eigen::Vector3d w;
+    std::string extra;
+    if (!(fields >> t >> w.x() >> w.y() >> w.z()) || (fields >> extra) || !std::isfinite(t) || !w.allFinite() ||
+        (!rows.empty() && t < rows.back().first))
+      throw InputError(path.string() + ": line " + std::to_string(number) + " is not 'stamp wx wy wz' after the line before");
+    rows.emplace_back(t, w);
+  }
+  const Eigen::Vector3d none = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  std::vector<Eigen::Vector3d> out(stamps.size(), none);
+  size_t j = 0;
+  for (size_t i = 1; i < stamps.size(); ++i) {
+    while (j < rows.size() && rows[j].first <= stamps[i - 1]) ++j;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    int n = 0;
+    for (size_t k = j; k < rows.size() && rows[k].first <= stamps[i]; ++k, ++n) sum += rows[k].second;
+    if (n > 0) out[i] = sum / n;
+  }
+  return out;
+}
+
 }  // namespace ssma_vo

@@ -34,6 +34,12 @@ ImageSequence openImageSequence(const std::string& dir);
 /// absent; throws InputError naming the line when it is malformed.
 std::vector<double> readWheelSpeeds(const std::string& dir, const std::vector<double>& stamps);
 
+/// Mean gyro rates (rad/s, base_link) between each frame's stamp and the one before from
+/// DIR/imu.txt (`stamp wx wy wz` lines, as `ssma vo-export` writes them); NaN for the first
+/// frame and where no sample falls between. Empty when the file is absent; throws InputError
+/// naming the line when it is malformed.
+std::vector<Eigen::Vector3d> readGyroRates(const std::string& dir, const std::vector<double>& stamps);
+
 /// One frame as CV_8UC1, or CV_8UC3 in OpenCV's BGR order (`*bgr` true); a 4-channel image
 /// loses its alpha. Throws InputError naming the file when it is unreadable or not 8-bit.
 cv::Mat readFrame(const std::string& path, bool* bgr);

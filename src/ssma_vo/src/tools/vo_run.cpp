@@ -15,7 +15,9 @@
 #include <vector>
 
 #include "image_sequence.h"
+#include "vo_node_config.h"
 #include "ssma_config/atomic_file.h"
+#include "ssma_vo/config_loader.h"
 #include "ssma_vo/trajectory_io.h"
 #include "ssma_vo/visual_odometry.h"
 
@@ -36,7 +38,9 @@ trajectory (odom -> camera_optical_frame, TUM format: stamp tx ty tz qx qy qz qw
   --camera-height H    m of the camera above the ground (needed by --scale ground|both)
   --camera-pitch DEG   downward pitch of the camera (default 0); unused when DIR/camera.yaml
                        gives base_to_camera
-  --scale SOURCE       ground | wheel | both | none (default ground)
+  --scale SOURCE       ground | wheel | both | none (default ground, or the --config file's)
+  --config FILE        the odometry's parameters (config/vo.yaml, vo_node's file; the flags
+                       above override it)
   --out FILE           the trajectory, written atomically
   --stats FILE.json    the run's figures (frames, fps, ms per frame, statuses, issues)
   --max-frames N       the first N frames only
@@ -51,10 +55,10 @@ struct UsageError : std::runtime_error {
 };
 
 struct Options {
-  std::string images, intrinsics, out, stats;
+  std::string images, intrinsics, out, stats, config;
   double camera_height = std::numeric_limits<double>::quiet_NaN();
   double camera_pitch_deg = 0;
-  std::string scale = "ground";
+  std::string scale;  // "": the config's (ground by default)
   long max_frames = 0;  // 0: all
   bool quiet = false;
 };
@@ -94,6 +98,8 @@ bool parseArgs(int argc, char** argv, Options* o) {
       if (std::abs(o->camera_pitch_deg) >= 90) throw UsageError(flag + ": expected -90 < DEG < 90");
     } else if (flag == "--scale") {
       o->scale = value;
+    } else if (flag == "--config") {
+      o->config = value;
     } else if (flag == "--max-frames") {
       const double n = numberArg(flag, value);
       if (!(n >= 1 && n == std::floor(n) && n < 1e9)) throw UsageError(flag + ": expected a positive integer");
@@ -104,11 +110,11 @@ bool parseArgs(int argc, char** argv, Options* o) {
   }
   if (o->images.empty()) throw UsageError("--images DIR is required");
   if (o->out.empty()) throw UsageError("--out FILE is required");
-  if (o->scale != "ground" && o->scale != "wheel" && o->scale != "both" && o->scale != "none") {
+  if (!o->scale.empty() && o->scale != "ground" && o->scale != "wheel" && o->scale != "both" && o->scale != "none") {
     throw UsageError("--scale: expected ground, wheel, both or none, got '" + o->scale + "'");
   }
-  if (std::isnan(o->camera_height) && (o->scale == "ground" || o->scale == "both")) {
-    throw UsageError("--camera-height H is required with --scale " + o->scale);
+  if (std::isnan(o->camera_height) && o->config.empty() && (o->scale.empty() || o->scale == "ground" || o->scale == "both")) {
+    throw UsageError("--camera-height H is required with --scale " + (o->scale.empty() ? std::string("ground") : o->scale));
   }
   return true;
 }
@@ -216,7 +222,14 @@ PinholeCamera cameraFor(const std::string& intrinsics, int camera_index, const c
 // pitch. `mount` says which.
 VoConfig configFor(const Options& o, std::string* mount) {
   VoConfig config;
-  config.scale_source = scaleSourceFromString(o.scale);
+  if (!o.config.empty()) {
+    try {
+      config = loadVoConfigFile(o.config, voNodeConfigKeys());
+    } catch (const std::exception& e) {
+      throw InputError("--config " + o.config + ": " + e.what());
+    }
+  }
+  if (!o.scale.empty()) config.scale_source = scaleSourceFromString(o.scale);
   if (!std::isnan(o.camera_height)) config.camera_height = o.camera_height;
   const std::string mount_file = (std::filesystem::path(o.images) / "camera.yaml").string();
   if (std::filesystem::is_regular_file(mount_file) && readCameraMount(mount_file, &config.base_to_camera)) {
@@ -245,9 +258,11 @@ int run(const Options& o) {
                  seq.layout.c_str(), intrinsics.c_str(), mount.c_str());
   }
   const std::vector<double> wheel = readWheelSpeeds(o.images, seq.stamps);
-  if (!o.quiet && wheel.empty() && (o.scale == "wheel" || o.scale == "both")) {
+  const std::vector<Eigen::Vector3d> gyro = readGyroRates(o.images, seq.stamps);
+  const std::string scale = toString(config.scale_source);
+  if (!o.quiet && wheel.empty() && (scale == "wheel" || scale == "both")) {
     std::fprintf(stderr, "vo_run: note: %s has no wheel_speed.txt; --scale %s gets no wheel speeds\n", o.images.c_str(),
-                 o.scale.c_str());
+                 scale.c_str());
   }
 
   std::vector<StampedPose> trajectory;
@@ -266,6 +281,7 @@ int run(const Options& o) {
     frame.image = i == 0 ? image : readFrame(seq.images[i], &bgr);
     frame.bgr = bgr;
     if (!wheel.empty()) frame.wheel_speed = wheel[i];
+    if (!gyro.empty()) frame.gyro = gyro[i];
     if (frame.image.size() != image.size()) {
       throw InputError("image " + seq.images[i] + " is " + std::to_string(frame.image.cols) + "x" +
                        std::to_string(frame.image.rows) + ", the first was " + std::to_string(image.cols) + "x" +
@@ -284,7 +300,7 @@ int run(const Options& o) {
   figures.wall_s = std::chrono::duration<double>(Clock::now() - start).count();
   figures.stats = vo.stats();
   figures.layout = seq.layout;
-  figures.scale = o.scale;
+  figures.scale = scale;
   figures.trajectory = o.out;
   for (double m : ms) figures.ms_mean += m / ms.size();
   figures.ms_p95 = percentile(ms, 95);
