@@ -11,6 +11,8 @@
        tick the sim waits for the driver's command of that instant, so the same seed gives
        the same drive, and the same bag, on any load. -->
   <arg name="lockstep" default="0.05"/>
+  <!-- false when a visual odometry node owns odom -> base_link -->
+  <arg name="publish_ground_truth_tf" default="true"/>
 
   <include file="$(dirname)/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
@@ -24,6 +26,7 @@
          published: nothing is lost to a recorder that cannot keep up. -->
     <arg name="bag" value="$(eval arg('out_dir') + '/collect.bag' if arg('record') else '')"/>
     <arg name="spawn" value="random"/>
+    <arg name="publish_ground_truth_tf" value="$(arg publish_ground_truth_tf)"/>
   </include>
 
   <node pkg="ssma_sim" type="driver_node.py" name="driver" output="screen">

@@ -2,7 +2,7 @@
 """Do two scenario runs give the same figures? Compares their summary.json.
 
 Prints, for the figures (Table 1's LSTM, Table 2, minutes to 90 %, Table 3, the collection
-record) and for every world's drive (distance, No-Go events, frames; not its real-time
+record, the visual odometry's accuracy and lost frames, not its ms a frame) and for every world's drive (distance, No-Go events, frames; not its real-time
 factor, a wall-clock figure), "same" or both values, and whether the fingerprints of the
 inputs (code, config, settings, bags) agree. Exit 1 when a figure differs.
 
@@ -16,7 +16,18 @@ import json
 import pathlib
 import sys
 
-FIGURES = ("lstm", "table2", "ssl", "table3", "collection")
+FIGURES = ("lstm", "table2", "ssl", "table3", "collection", "vo")
+#: wall-clock figures inside FIGURES: not expected to repeat
+TIMINGS = ("ms_per_frame",)
+
+
+def figures(value):
+    """``value`` less its TIMINGS keys, at any depth."""
+    if isinstance(value, dict):
+        return {k: figures(v) for k, v in value.items() if k not in TIMINGS}
+    if isinstance(value, list):
+        return [figures(v) for v in value]
+    return value
 
 
 def load(run: pathlib.Path) -> dict:
@@ -39,7 +50,7 @@ def main() -> int:
     a, b = load(args.a), load(args.b)
     differ = 0
     for key in FIGURES:
-        same = a.get(key) == b.get(key)
+        same = figures(a.get(key)) == figures(b.get(key))
         differ += not same
         print(f"{key:24s} {'same' if same else 'DIFFERENT'}")
         if not same:
