@@ -144,4 +144,12 @@ void YamlReader::rejectUnknown() const {
   }
 }
 
+YAML::Node loadYamlFile(const std::string& path) {
+  try {
+    return YAML::LoadFile(path);
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(path + ": " + e.what());
+  }
+}
+
 }  // namespace ssma_config

@@ -110,3 +110,12 @@ TEST(YamlReader, ANullNodeReadsAsAnEmptyMap) {
   YamlReader s = r.sub("fusion");
   EXPECT_EQ(s.name("x"), "map/fusion/x");
 }
+
+TEST(LoadYamlFile, NamesTheFileItCannotRead) {
+  try {
+    ssma_config::loadYamlFile("/nonexistent/ssma.yaml");
+    FAIL() << "no error";
+  } catch (const ssma_config::ConfigError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("/nonexistent/ssma.yaml: ", 0), 0u) << e.what();
+  }
+}

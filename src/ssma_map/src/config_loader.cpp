@@ -77,13 +77,7 @@ MapConfig loadMapConfig(const YAML::Node& root, const std::set<std::string>& oth
 
 MapConfig loadMapConfigFile(const std::string& path, const std::set<std::string>& other_keys,
                             std::vector<ConfigOverride>* overrides) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::Exception& e) {
-    throw ConfigError(path + ": " + e.what());
-  }
-  return loadMapConfig(root, other_keys, overrides);
+  return loadMapConfig(ssma_config::loadYamlFile(path), other_keys, overrides);
 }
 
 }  // namespace ssma_map

@@ -187,13 +187,7 @@ SimulatorConfig loadSimulatorConfig(const YAML::Node& root, std::vector<ConfigOv
 }
 
 SimulatorConfig loadSimulatorConfigDir(const std::string& dir, std::vector<ConfigOverride>* overrides) {
-  auto load = [&](const std::string& file) {
-    try {
-      return YAML::LoadFile(dir + "/" + file);
-    } catch (const YAML::Exception& e) {
-      throw ConfigError(dir + "/" + file + ": " + e.what());
-    }
-  };
+  auto load = [&](const std::string& file) { return ssma_config::loadYamlFile(dir + "/" + file); };
   YAML::Node root = load("sim.yaml");
   root["world"] = load("world.yaml");
   root["vehicle"] = load("vehicle.yaml");

@@ -102,13 +102,7 @@ VoConfig loadVoConfig(const YAML::Node& root, const std::set<std::string>& other
 
 VoConfig loadVoConfigFile(const std::string& path, const std::set<std::string>& other_keys,
                           std::vector<ConfigOverride>* overrides) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::Exception& e) {
-    throw ConfigError(path + ": " + e.what());
-  }
-  return loadVoConfig(root, other_keys, overrides);
+  return loadVoConfig(ssma_config::loadYamlFile(path), other_keys, overrides);
 }
 
 }  // namespace ssma_vo

@@ -52,8 +52,7 @@ Eigen::Isometry3d VisualOdometry::Impl::propagate(double dt, double wheel_speed,
   return pose * b2c.inverse() * step * b2c;
 }
 
-bool VisualOdometry::Impl::trackPose(const Eigen::Isometry3d& predicted, Eigen::Isometry3d* out, int* inliers,
-                                     Eigen::Matrix<double, 6, 6>* info) {
+bool VisualOdometry::Impl::trackPose(const Eigen::Isometry3d& predicted, Eigen::Isometry3d* out, int* inliers) {
   std::vector<cv::Point3d> object;
   std::vector<cv::Point2d> image;
   std::vector<int> which;
@@ -123,21 +122,10 @@ bool VisualOdometry::Impl::trackPose(const Eigen::Isometry3d& predicted, Eigen::
   Eigen::Isometry3d w2c_new = Eigen::Isometry3d::Identity();
   w2c_new.linear() = Re;
   w2c_new.translation() = Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
-  // Outlier tracks leave; the inliers' information gives the frame's pose covariance.
+  // Outlier tracks leave.
   std::vector<char> keep(tracks.size(), 1);
   for (int i : which) keep[i] = 0;
-  info->setZero();
-  for (int i : in) {
-    keep[which[i]] = 1;
-    const Eigen::Vector3d p = w2c_new * Eigen::Vector3d(object[i].x, object[i].y, object[i].z);
-    const double z = p.z(), iz = 1.0 / z;
-    // d(pixel)/d(small camera-frame translation, rotation).
-    Eigen::Matrix<double, 2, 6> J;
-    J << camera.fx * iz, 0, -camera.fx * p.x() * iz * iz, -camera.fx * p.x() * p.y() * iz * iz,
-        camera.fx * (1 + p.x() * p.x() * iz * iz), -camera.fx * p.y() * iz, 0, camera.fy * iz, -camera.fy * p.y() * iz * iz,
-        -camera.fy * (1 + p.y() * p.y() * iz * iz), camera.fy * p.x() * p.y() * iz * iz, camera.fy * p.x() * iz;
-    *info += J.transpose() * J;
-  }
+  for (int i : in) keep[which[i]] = 1;
   std::vector<Track> kept;
   for (size_t i = 0; i < tracks.size(); ++i)
     if (keep[i]) kept.push_back(tracks[i]);
@@ -279,8 +267,7 @@ FrameResult VisualOdometry::Impl::process(const FrameInput& frame) {
     }
   }
   Eigen::Isometry3d now;
-  Eigen::Matrix<double, 6, 6> info;
-  if (!trackPose(propagate(dt, std::numeric_limits<double>::quiet_NaN(), frame.gyro), &now, &r.inliers, &info)) {
+  if (!trackPose(propagate(dt, std::numeric_limits<double>::quiet_NaN(), frame.gyro), &now, &r.inliers)) {
     ++stats.tracking_losses;
     const Eigen::Isometry3d guess = propagate(dt, frame.wheel_speed, frame.gyro);
     resetMap(guess);

@@ -20,7 +20,7 @@ struct VisualOdometry::Impl {
   // Per frame (visual_odometry.cpp).
   FrameResult process(const FrameInput& frame);
   /// Pose of the camera from PnP on the tracks with map points; false when lost.
-  bool trackPose(const Eigen::Isometry3d& predicted, Eigen::Isometry3d* pose, int* inliers, Eigen::Matrix<double, 6, 6>* info);
+  bool trackPose(const Eigen::Isometry3d& predicted, Eigen::Isometry3d* pose, int* inliers);
   /// The camera pose `dt` after the last frame without the images: rotation from the gyro
   /// (else the last motion), translation from the wheels (else the last motion), the last
   /// motion only for gaps up to 1 s.
@@ -69,7 +69,6 @@ struct VisualOdometry::Impl {
   Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();       //!< odom_to_camera of the last frame
   Eigen::Isometry3d motion = Eigen::Isometry3d::Identity();     //!< last frame-to-frame camera motion
   double motion_dt = 0.1;
-  double still_since = -1;
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
 
   // Initialisation reference.
@@ -84,7 +83,6 @@ struct VisualOdometry::Impl {
   int last_kf_points = 0;
   int last_ground_points = 0;
   double last_scale_correction = 1;
-  bool reinitialised = false;
 };
 
 }  // namespace ssma_vo

@@ -82,4 +82,7 @@ class YamlReader {
   std::set<std::string> known_;
 };
 
+/// The YAML document in `path`; ConfigError "<path>: <why>" when it is missing or malformed.
+YAML::Node loadYamlFile(const std::string& path);
+
 }  // namespace ssma_config
