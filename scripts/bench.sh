@@ -6,6 +6,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/bench_sim.sh" "$@"
 "$root/scripts/bench_map.sh"
 "$root/scripts/bench_vo.sh"
+"$root/scripts/bench_planner.sh"
 # shellcheck disable=SC1091
 set +u; set --; source "$root/scripts/env.sh"; set -u
 python "$root/scripts/bench_cnn.py"

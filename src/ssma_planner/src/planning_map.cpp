@@ -1,0 +1,192 @@
+#include "ssma_planner/planning_map.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+#include <string>
+
+#include "ssma_planner/vehicle_model.h"
+
+namespace ssma_planner {
+
+const char* className(int c) {
+  switch (c) {
+    case kLow: return "low";
+    case kMedium: return "medium";
+    case kHigh: return "high";
+    default: return "unknown";
+  }
+}
+
+bool GridGeometry::cellOf(double x, double y, int* col, int* row) const {
+  if (!std::isfinite(x) || !std::isfinite(y)) return false;
+  const double c = std::floor((x - origin_x) / resolution), r = std::floor((y - origin_y) / resolution);
+  if (c < 0 || r < 0 || c >= width || r >= height) return false;
+  *col = static_cast<int>(c);
+  *row = static_cast<int>(r);
+  return true;
+}
+
+bool GridGeometry::contains(double x, double y) const {
+  int c, r;
+  return cellOf(x, y, &c, &r);
+}
+
+PlanningMap::PlanningMap(const GridGeometry& geometry, const CostParams& cost, const VehicleParams& vehicle,
+                         const TiltConfig& tilt, bool slope_obstacles)
+    : geo_(geometry), cost_params_(cost), vehicle_(vehicle), tilt_(tilt), slope_obstacles_(slope_obstacles) {
+  if (!(geo_.resolution > 0) || geo_.width <= 0 || geo_.height <= 0)
+    throw std::invalid_argument("PlanningMap: empty or zero-resolution grid");
+  const size_t n = geo_.size();
+  cost_.assign(n, -1);
+  obstacle_.assign(n, 0);
+  height_.assign(n, std::numeric_limits<float>::quiet_NaN());
+  for (int c = 0; c < 3; ++c) steepest_[c] = steepestTilt(vehicle_, cost_params_.ground[c], tilt_.min_accel);
+  // Ground that cannot hold the vehicle on the flat is its traction's problem, not its slope's:
+  // such ground is steep only beyond what the motor climbs anywhere.
+  const double torque_limit = *std::max_element(steepest_.begin(), steepest_.end());
+  for (double& s : steepest_)
+    if (s < 0) s = torque_limit;
+  rebuild();
+}
+
+template <typename T>
+void PlanningMap::paste(const GridGeometry& w, const std::vector<T>& src, std::vector<T>* dst, const char* what) {
+  if (src.size() != w.size())
+    throw std::invalid_argument(std::string("PlanningMap: ") + what + ": " + std::to_string(src.size()) +
+                                " values for " + std::to_string(w.width) + "x" + std::to_string(w.height) + " cells");
+  if (std::abs(w.resolution - geo_.resolution) > 1e-6 * geo_.resolution)
+    throw std::invalid_argument(std::string("PlanningMap: ") + what + ": resolution " + std::to_string(w.resolution) +
+                                " m, the planner's lattice has " + std::to_string(geo_.resolution) + " m");
+  const double fc = (w.origin_x - geo_.origin_x) / geo_.resolution, fr = (w.origin_y - geo_.origin_y) / geo_.resolution;
+  const double rc = std::round(fc), rr = std::round(fr);
+  if (std::abs(fc - rc) > 0.01 || std::abs(fr - rr) > 0.01)
+    throw std::invalid_argument(std::string("PlanningMap: ") + what + ": origin off the planner's lattice");
+  const int dc = static_cast<int>(rc), dr = static_cast<int>(rr);
+  for (int r = 0; r < w.height; ++r) {
+    const int gr = r + dr;
+    if (gr < 0 || gr >= geo_.height) continue;
+    for (int c = 0; c < w.width; ++c) {
+      const int gc = c + dc;
+      if (gc < 0 || gc >= geo_.width) continue;
+      (*dst)[static_cast<size_t>(gr) * geo_.width + gc] = src[static_cast<size_t>(r) * w.width + c];
+    }
+  }
+}
+
+void PlanningMap::pasteCosts(const GridGeometry& w, const std::vector<int8_t>& cost) { paste(w, cost, &cost_, "costs"); }
+void PlanningMap::clearCosts() { std::fill(cost_.begin(), cost_.end(), int8_t(-1)); }
+void PlanningMap::pasteObstacles(const GridGeometry& w, const std::vector<uint8_t>& o) {
+  paste(w, o, &obstacle_, "obstacles");
+}
+void PlanningMap::pasteHeights(const GridGeometry& w, const std::vector<float>& h) { paste(w, h, &height_, "heights"); }
+
+void PlanningMap::markObstacle(double x, double y) {
+  int c, r;
+  if (geo_.cellOf(x, y, &c, &r)) obstacle_[static_cast<size_t>(r) * geo_.width + c] = 1;
+}
+
+int PlanningMap::classOfCost(int cost) const {
+  if (cost < 0) return cost_params_.unknown_class;
+  int best = 0;
+  for (int c = 1; c < 3; ++c)
+    if (std::abs(cost - cost_params_.class_cost[c]) < std::abs(cost - cost_params_.class_cost[best])) best = c;
+  return best;
+}
+
+float PlanningMap::penaltyOfCost(int cost) const {
+  if (!cost_params_.use_mobility) return 0.0f;
+  const double c = cost < 0 ? cost_params_.unknown_cost : std::min(cost, 100);
+  return static_cast<float>(cost_params_.weight * std::pow(c / 100.0, cost_params_.exponent));
+}
+
+void PlanningMap::rebuild() {
+  const size_t n = geo_.size();
+  const int W = geo_.width, H = geo_.height;
+  class_.resize(n);
+  penalty_.resize(n);
+  slope_.assign(n, std::numeric_limits<float>::quiet_NaN());
+  lethal_.assign(n, 0);
+  obstacle_cells_ = steep_cells_ = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const int cost = cost_[i] > 100 ? 100 : cost_[i];
+    class_[i] = static_cast<int8_t>(cost_params_.use_mobility ? classOfCost(cost) : cost_params_.unaware_class);
+    penalty_[i] = penaltyOfCost(cost);
+    if (obstacle_[i]) {
+      lethal_[i] = 1;
+      ++obstacle_cells_;
+    }
+  }
+  // Slopes from central differences where both neighbours' heights are known.
+  const double r2 = 2.0 * geo_.resolution;
+  for (int r = 1; r + 1 < H; ++r) {
+    for (int c = 1; c + 1 < W; ++c) {
+      const size_t i = static_cast<size_t>(r) * W + c;
+      const float hx0 = height_[i - 1], hx1 = height_[i + 1], hy0 = height_[i - W], hy1 = height_[i + W];
+      if (!std::isfinite(hx0) || !std::isfinite(hx1) || !std::isfinite(hy0) || !std::isfinite(hy1)) continue;
+      const double gx = (hx1 - hx0) / r2, gy = (hy1 - hy0) / r2;
+      slope_[i] = static_cast<float>(std::atan(std::hypot(gx, gy)));
+      if (slope_obstacles_ && !lethal_[i] && slope_[i] > steepest_[class_[i]]) {
+        lethal_[i] = 1;
+        ++steep_cells_;
+      }
+    }
+  }
+  // Distance of every cell centre to the nearest lethal cell centre, less half a cell: to its edge.
+  cv::Mat free_mask(H, W, CV_8U);
+  for (size_t i = 0; i < n; ++i) free_mask.data[i] = lethal_[i] ? 0 : 255;
+  cv::Mat dist;
+  const float cap = static_cast<float>(std::hypot(W, H) * geo_.resolution);
+  clearance_.resize(n);
+  if (obstacle_cells_ + steep_cells_ == 0) {
+    std::fill(clearance_.begin(), clearance_.end(), cap);
+    return;
+  }
+  cv::distanceTransform(free_mask, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
+  for (int r = 0; r < H; ++r) {
+    const float* d = dist.ptr<float>(r);
+    for (int c = 0; c < W; ++c) {
+      const size_t i = static_cast<size_t>(r) * W + c;
+      clearance_[i] = lethal_[i] ? 0.0f : std::min(cap, std::max(0.0f, (d[c] - 0.5f)) * static_cast<float>(geo_.resolution));
+    }
+  }
+}
+
+double PlanningMap::clearanceAt(double x, double y) const {
+  int c, r;
+  if (!geo_.cellOf(x, y, &c, &r)) return 0.0;
+  return clearance_[static_cast<size_t>(r) * geo_.width + c];
+}
+
+double PlanningMap::penaltyAt(double x, double y) const {
+  int c, r;
+  if (!geo_.cellOf(x, y, &c, &r)) return penaltyOfCost(-1);
+  return penalty_[static_cast<size_t>(r) * geo_.width + c];
+}
+
+int PlanningMap::classAt(double x, double y) const {
+  int c, r;
+  if (!geo_.cellOf(x, y, &c, &r)) return cost_params_.use_mobility ? cost_params_.unknown_class : cost_params_.unaware_class;
+  return class_[static_cast<size_t>(r) * geo_.width + c];
+}
+
+double PlanningMap::heightAt(double x, double y) const {
+  int c, r;
+  if (!geo_.cellOf(x, y, &c, &r)) return std::numeric_limits<double>::quiet_NaN();
+  // Bilinear between the four cell centres around (x, y) when all are known, else the cell's.
+  const double fc = (x - geo_.origin_x) / geo_.resolution - 0.5, fr = (y - geo_.origin_y) / geo_.resolution - 0.5;
+  const int c0 = static_cast<int>(std::floor(fc)), r0 = static_cast<int>(std::floor(fr));
+  if (c0 >= 0 && r0 >= 0 && c0 + 1 < geo_.width && r0 + 1 < geo_.height) {
+    const size_t i = static_cast<size_t>(r0) * geo_.width + c0;
+    const double h00 = height_[i], h01 = height_[i + 1], h10 = height_[i + geo_.width], h11 = height_[i + geo_.width + 1];
+    if (std::isfinite(h00) && std::isfinite(h01) && std::isfinite(h10) && std::isfinite(h11)) {
+      const double tc = fc - c0, tr = fr - r0;
+      return (1 - tr) * ((1 - tc) * h00 + tc * h01) + tr * ((1 - tc) * h10 + tc * h11);
+    }
+  }
+  return height_[static_cast<size_t>(r) * geo_.width + c];
+}
+
+}  // namespace ssma_planner
