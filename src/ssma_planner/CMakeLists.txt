@@ -6,7 +6,8 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
-find_package(catkin REQUIRED COMPONENTS ssma_config)
+find_package(catkin REQUIRED COMPONENTS roscpp std_msgs nav_msgs geometry_msgs diagnostic_msgs tf2 tf2_ros
+  actionlib move_base_msgs ssma_msgs ssma_config)
 find_package(Eigen3 REQUIRED)
 find_package(Ceres REQUIRED)
 find_package(Threads REQUIRED)
@@ -21,7 +22,9 @@ add_library(ssma_planner_core
   src/planning_map.cpp
   src/global_planner.cpp
   src/teb.cpp
-  src/tilt_planner.cpp)
+  src/tilt_planner.cpp
+  src/recovery.cpp
+  src/config_loader.cpp)
 target_include_directories(ssma_planner_core PUBLIC include ${EIGEN3_INCLUDE_DIRS})
 target_link_libraries(ssma_planner_core PUBLIC ssma_config ${OpenCV_LIBS} Ceres::ceres Threads::Threads)
 

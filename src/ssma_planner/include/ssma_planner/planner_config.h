@@ -46,7 +46,7 @@ struct CostParams {
   std::array<double, 3> class_cost{{90.0, 40.0, 5.0}};
   /// Ground of each class for the vehicle model: the mean, over the class's terrain types in
   /// config/terrain.yaml, of the middle of each range.
-  std::array<GroundParams, 3> ground{{{0.20, 0.49}, {0.50, 0.22}, {0.875, 0.019}}};
+  std::array<GroundParams, 3> ground{{{0.20, 0.4875}, {0.50, 0.22}, {0.875, 0.019}}};
   /// false: the mobility-unaware planner: every cell costs nothing more than its length and
   /// the vehicle model assumes `unaware_class` everywhere (the paper's navigation).
   bool use_mobility = true;

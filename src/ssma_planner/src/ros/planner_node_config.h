@@ -1,0 +1,50 @@
+// planner_node's own parameters (ROS-free, so that the config test reads config/planner.yaml
+// knowing every key).
+#pragma once
+
+#include <yaml-cpp/yaml.h>
+
+#include <set>
+#include <string>
+#include <vector>
+
+#include "ssma_config/yaml_reader.h"
+#include "ssma_planner/planning_map.h"
+
+namespace ssma_planner {
+
+/// Where the mobility costs come from: the online map (the mobility-aware planner), the
+/// simulator's ground-truth classes (the oracle) or nowhere (the mobility-unaware planner).
+enum class CostSource { kCostmap, kGroundTruth, kNone };
+std::string toString(CostSource s);
+
+struct PlannerNodeConfig {
+  std::string map_frame = "map";
+  std::string odom_topic = "ground_truth/odom";  //!< pose and speed of base_link
+  double control_rate = 10.0;      //!< Hz of sim time of /cmd_drive (the sim's lockstep period wins)
+  CostSource costs = CostSource::kCostmap;
+  std::string obstacles = "ground_truth";  //!< obstacle cells from /ground_truth/terrain
+  double goal_tolerance = 1.5;     //!< m: the goal is reached
+  double replan_period = 1.0;      //!< s between global replans
+  double blocked_lookahead = 8.0;  //!< m of the path checked every cycle; blocked there: replan now
+  double costmap_timeout = 10.0;   //!< s without a costmap (costs: costmap): stale, the vehicle stops
+  double goal_timeout = 300.0;     //!< s on one goal before it is aborted
+  double unreachable_timeout = 10.0;  //!< s without a global plan before the goal is aborted
+  bool publish_passes = true;      //!< planner/tilt_paths/* (one Path per pass)
+  // The planner's lattice: cells centred on multiples of resolution from the centre (the
+  // simulator's ground truth and map_node's grid anchor), covering size_x x size_y m.
+  double resolution = 0.25;
+  double size_x = 100.0, size_y = 100.0;
+  double center_x = 0.0, center_y = 0.0;
+
+  /// The lattice as a GridGeometry.
+  GridGeometry geometry() const;
+};
+
+/// The top-level keys planner_node reads itself (the rest is loadPlannerConfig's).
+const std::set<std::string>& plannerNodeKeys();
+
+/// PlannerNodeConfig from the node's parameters; ConfigError names the first bad key.
+PlannerNodeConfig loadPlannerNodeConfig(const YAML::Node& root, std::vector<ssma_config::ConfigOverride>* overrides = nullptr);
+
+}  // namespace ssma_planner

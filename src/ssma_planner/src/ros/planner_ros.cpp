@@ -1,0 +1,517 @@
+#include "planner_ros.h"
+
+#include <diagnostic_msgs/DiagnosticArray.h>
+#include <geometry_msgs/TransformStamped.h>
+#include <std_msgs/Float32.h>
+#include <tf2/LinearMath/Matrix3x3.h>
+#include <tf2/LinearMath/Quaternion.h>
+#include <tf2/LinearMath/Transform.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <thread>
+
+#include "ssma_config/xmlrpc_yaml.h"
+#include "ssma_msgs/DriveCommand.h"
+#include "ssma_planner/config_loader.h"
+
+namespace ssma_planner {
+
+namespace {
+
+std::string fmt(const char* f, double a) {
+  char b[128];
+  std::snprintf(b, sizeof b, f, a);
+  return b;
+}
+
+bool finite(const geometry_msgs::Pose& p) {
+  return std::isfinite(p.position.x) && std::isfinite(p.position.y) && std::isfinite(p.position.z) &&
+         std::isfinite(p.orientation.x) && std::isfinite(p.orientation.y) && std::isfinite(p.orientation.z) &&
+         std::isfinite(p.orientation.w);
+}
+
+double ms(std::chrono::steady_clock::duration d) { return std::chrono::duration<double, std::milli>(d).count(); }
+
+}  // namespace
+
+PlannerParams readPlannerParams(const ros::NodeHandle& pnh) {
+  XmlRpc::XmlRpcValue params;
+  YAML::Node root;
+  if (pnh.getParam("", params)) root = ssma_config::xmlRpcToYaml(params);
+  PlannerParams p;
+  p.node = loadPlannerNodeConfig(root);
+  std::set<std::string> node_keys = plannerNodeKeys();
+  loadPlannerConfig(root, &p.planner, &p.recovery, node_keys);
+  p.planner.cost.use_mobility = p.node.costs != CostSource::kNone;
+  return p;
+}
+
+bool ControlTicks::due(double stamp, std::vector<double>* ticks) {
+  constexpr double eps = 1e-9;
+  ticks->clear();
+  if (stamp < last_ - eps) return false;
+  last_ = stamp;
+  long k = std::max(next_, static_cast<long>(std::ceil(stamp / period_ - eps)));
+  while (k * period_ < stamp + odom_period_ - eps) ticks->push_back(k++ * period_);
+  next_ = std::max(next_, k);
+  return true;
+}
+
+GridGeometry PlannerNode::geometryOf(const nav_msgs::OccupancyGrid& g) {
+  GridGeometry w;
+  w.resolution = g.info.resolution;
+  w.origin_x = g.info.origin.position.x;
+  w.origin_y = g.info.origin.position.y;
+  w.width = static_cast<int>(g.info.width);
+  w.height = static_cast<int>(g.info.height);
+  return w;
+}
+
+PlannerNode::PlannerNode(ros::NodeHandle& nh, const PlannerParams& params)
+    : params_(params),
+      nh_(nh),
+      tf_listener_(tf_),
+      ticks_(1.0 / params.node.control_rate, 0.02),
+      map_(params.node.geometry(), params.planner.cost, params.planner.vehicle, params.planner.tilt,
+           params.planner.global.slope_obstacles),
+      global_(params.planner.global, params.planner.vehicle),
+      tilt_(params.planner),
+      recovery_(params.recovery) {
+  const PlannerNodeConfig& c = params_.node;
+  double lockstep = 0.0, odom_rate = 50.0;
+  nh.param("/sim/lockstep", lockstep, 0.0);
+  nh.param("/sim/sensors/odom_rate", odom_rate, 50.0);
+  double period = 1.0 / c.control_rate;
+  if (lockstep > 0) {
+    if (std::abs(lockstep - period) > 1e-9)
+      ROS_INFO("planner: the simulator's lockstep sets the control period: %.3f s", lockstep);
+    period = lockstep;
+  }
+  ticks_ = ControlTicks(period, 1.0 / std::max(1.0, odom_rate));
+
+  cmd_pub_ = nh.advertise<ssma_msgs::DriveCommand>("cmd_drive", 100);
+  global_pub_ = nh.advertise<nav_msgs::Path>("planner/global_plan", 1, true);
+  band_pub_ = nh.advertise<nav_msgs::Path>("planner/path", 1);
+  tilt_pub_ = nh.advertise<std_msgs::Float32>("planner/max_tilt", 10);
+  diag_pub_ = nh.advertise<diagnostic_msgs::DiagnosticArray>("diagnostics", 10);
+  if (c.publish_passes)
+    for (int k = 0; k < params_.planner.tilt.passes; ++k) {
+      char name[64];
+      std::snprintf(name, sizeof name, "planner/tilt_paths/deg_%02d", static_cast<int>(std::lround(tilt_.tiltDeg(k))));
+      pass_pubs_.push_back(nh.advertise<nav_msgs::Path>(name, 1));
+    }
+  odom_sub_ = nh.subscribe(c.odom_topic, 1000, &PlannerNode::onOdom, this, ros::TransportHints().tcpNoDelay());
+  terrain_sub_ = nh.subscribe("ground_truth/terrain", 1, &PlannerNode::onTerrain, this);
+  if (c.costs == CostSource::kCostmap) costmap_sub_ = nh.subscribe("mobility/costmap", 2, &PlannerNode::onCostmap, this);
+  goal_sub_ = nh.subscribe("move_base_simple/goal", 10, &PlannerNode::onSimpleGoal, this);
+  action_ = std::make_unique<ActionServer>(nh, "move_base", false);
+  action_->registerGoalCallback([this] { onActionGoal(); });
+  action_->registerPreemptCallback([this] { onActionPreempt(); });
+  action_->start();
+  ROS_INFO("planner: costs %s, obstacles %s, %dx%d cells of %.2f m, %d tilt passes, control every %.3f s",
+           toString(c.costs).c_str(), c.obstacles.c_str(), map_.geometry().width, map_.geometry().height,
+           map_.geometry().resolution, params_.planner.tilt.passes, ticks_.period());
+}
+
+void PlannerNode::start(double timeout) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout);
+  while (ros::ok() && std::chrono::steady_clock::now() < deadline) {
+    if (cmd_pub_.getNumSubscribers() > 0 && odom_sub_.getNumPublishers() > 0) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  publishCommand(ros::Time(), ssma_msgs::DriveCommand::SPEED, 0.0, 0.0, 0.0, 0);
+}
+
+void PlannerNode::onTerrain(const nav_msgs::OccupancyGrid::ConstPtr& msg) {
+  const GridGeometry w = geometryOf(*msg);
+  if (w.size() == 0 || msg->data.size() != w.size() || std::abs(msg->info.origin.orientation.z) > 1e-6) {
+    ++counts_["dropped_bad_terrain_grid"];
+    ROS_ERROR("planner: ground_truth/terrain: %zu cells for %dx%d (or rotated): ignored", msg->data.size(), w.width, w.height);
+    return;
+  }
+  std::vector<uint8_t> obstacles(w.size());
+  for (size_t i = 0; i < w.size(); ++i) obstacles[i] = msg->data[i] == 100 ? 1 : 0;
+  try {
+    map_.pasteObstacles(w, obstacles);
+    if (params_.node.costs == CostSource::kGroundTruth) {
+      const auto& cc = params_.planner.cost.class_cost;
+      std::vector<int8_t> costs(w.size(), -1);
+      for (size_t i = 0; i < w.size(); ++i) {
+        const int8_t v = msg->data[i];
+        if (v >= 0 && v <= 2) costs[i] = static_cast<int8_t>(std::lround(cc[v]));
+      }
+      map_.pasteCosts(w, costs);
+    }
+  } catch (const std::invalid_argument& e) {
+    ++counts_["dropped_bad_terrain_grid"];
+    ROS_ERROR("planner: ground_truth/terrain: %s: ignored", e.what());
+    return;
+  }
+  map_dirty_ = true;
+  have_obstacles_ = true;
+  ROS_INFO("planner: %s from ground_truth/terrain", params_.node.costs == CostSource::kGroundTruth
+                                                         ? "obstacles and the ground-truth classes"
+                                                         : "obstacle cells");
+}
+
+void PlannerNode::onCostmap(const nav_msgs::OccupancyGrid::ConstPtr& msg) {
+  if (!msg->header.frame_id.empty() && msg->header.frame_id != params_.node.map_frame) {
+    ++counts_["dropped_costmap_frame"];
+    ROS_WARN_THROTTLE(10, "planner: mobility/costmap in frame '%s', not '%s': dropped", msg->header.frame_id.c_str(),
+                      params_.node.map_frame.c_str());
+    return;
+  }
+  const GridGeometry w = geometryOf(*msg);
+  if (msg->data.size() != w.size()) {
+    ++counts_["dropped_bad_costmap"];
+    return;
+  }
+  try {
+    if (w.size() > 0) map_.pasteCosts(w, msg->data);
+  } catch (const std::invalid_argument& e) {
+    ++counts_["dropped_bad_costmap"];
+    ROS_WARN_THROTTLE(10, "planner: mobility/costmap: %s: dropped", e.what());
+    return;
+  }
+  map_dirty_ = true;
+  have_costmap_ = true;
+  last_costmap_ = ros::Time::now();
+}
+
+std::string PlannerNode::setGoal(const geometry_msgs::PoseStamped& in, bool from_action, const ros::Time& now) {
+  if (!finite(in.pose)) return "the goal is not a finite pose";
+  geometry_msgs::PoseStamped g = in;
+  const std::string frame = in.header.frame_id.empty() ? params_.node.map_frame : in.header.frame_id;
+  if (frame != params_.node.map_frame) {
+    try {
+      const geometry_msgs::TransformStamped t = tf_.lookupTransform(params_.node.map_frame, frame, ros::Time(0));
+      tf2::Transform tr;
+      tr.setOrigin({t.transform.translation.x, t.transform.translation.y, t.transform.translation.z});
+      tr.setRotation({t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w});
+      const tf2::Vector3 p = tr * tf2::Vector3(in.pose.position.x, in.pose.position.y, in.pose.position.z);
+      g.pose.position.x = p.x();
+      g.pose.position.y = p.y();
+    } catch (const tf2::TransformException& e) {
+      return "no transform from the goal's frame '" + frame + "' to '" + params_.node.map_frame + "': " + e.what();
+    }
+  }
+  if (map_dirty_) {
+    map_.rebuild();
+    map_dirty_ = false;
+  }
+  const std::string why = global_.checkGoal(map_, g.pose.position.x, g.pose.position.y);
+  if (!why.empty()) return why;
+  if (goal_ && goal_->from_action && action_->isActive() && !from_action) {
+    move_base_msgs::MoveBaseResult r;
+    action_->setPreempted(r, "a new goal on move_base_simple/goal");
+  }
+  goal_ = Goal{g.pose.position.x, g.pose.position.y, now, from_action};
+  path_.clear();
+  path_index_ = 0;
+  last_plan_ = ros::Time();
+  last_plan_ok_ = now;
+  recovery_.reset();
+  tilt_.reset();
+  ++counts_["goals_accepted"];
+  ROS_INFO("planner: goal (%.2f, %.2f) accepted", goal_->x, goal_->y);
+  return "";
+}
+
+void PlannerNode::onSimpleGoal(const geometry_msgs::PoseStamped::ConstPtr& msg) {
+  const std::string why = setGoal(*msg, false, ros::Time::now());
+  if (!why.empty()) {
+    ++counts_["goals_refused"];
+    ROS_WARN("planner: goal refused: %s", why.c_str());
+  }
+}
+
+void PlannerNode::onActionGoal() {
+  const auto goal = action_->acceptNewGoal();
+  const std::string why = setGoal(goal->target_pose, true, ros::Time::now());
+  if (!why.empty()) {
+    ++counts_["goals_refused"];
+    ROS_WARN("planner: goal refused: %s", why.c_str());
+    action_->setAborted(move_base_msgs::MoveBaseResult(), "refused: " + why);
+  }
+}
+
+void PlannerNode::onActionPreempt() {
+  if (goal_ && goal_->from_action) goal_.reset();
+  action_->setPreempted(move_base_msgs::MoveBaseResult(), "preempted");
+}
+
+void PlannerNode::endGoal(bool success, const std::string& text) {
+  if (!goal_) return;
+  ++counts_[success ? "goals_reached" : "goals_aborted"];
+  if (success) ROS_INFO("planner: %s", text.c_str());
+  else ROS_WARN("planner: %s", text.c_str());
+  if (goal_->from_action && action_->isActive()) {
+    move_base_msgs::MoveBaseResult r;
+    if (success) action_->setSucceeded(r, text);
+    else action_->setAborted(r, text);
+  }
+  goal_.reset();
+  path_.clear();
+  tilt_.reset();
+}
+
+void PlannerNode::onOdom(const nav_msgs::Odometry::ConstPtr& msg) {
+  std::vector<double> due;
+  if (!ticks_.due(msg->header.stamp.toSec(), &due)) {
+    ++counts_["time_jumped_back"];
+    ROS_WARN("planner: sim time jumped back: ticks start over");
+    ticks_ = ControlTicks(ticks_.period(), 0.02);
+    ticks_.due(msg->header.stamp.toSec(), &due);
+  }
+  const bool ok = finite(msg->pose.pose) && std::isfinite(msg->twist.twist.linear.x);
+  if (!ok) ++counts_["dropped_nan_odometry"];
+  for (double t : due) tick(ros::Time(t), ok ? msg.get() : nullptr);
+}
+
+void PlannerNode::hold(const ros::Time& t, const std::string& why) {
+  publishCommand(t, ssma_msgs::DriveCommand::SPEED, 0.0, 0.0, 0.0, 0);
+  last_command_speed_ = 0.0;
+  if (why != reason_) ROS_INFO("planner: holding: %s", why.c_str());
+  state_ = "hold";
+  reason_ = why;
+}
+
+void PlannerNode::tick(const ros::Time& t, const nav_msgs::Odometry* odom) {
+  if (t - last_diagnostics_ >= ros::Duration(1.0)) {
+    publishDiagnostics(t);
+    last_diagnostics_ = t;
+  }
+  if (!odom) return hold(t, "pose lost: odometry not finite");
+  // base_link in the map frame.
+  geometry_msgs::Pose p = odom->pose.pose;
+  const std::string frame = odom->header.frame_id.empty() ? params_.node.map_frame : odom->header.frame_id;
+  tf2::Transform pose;
+  pose.setOrigin({p.position.x, p.position.y, p.position.z});
+  pose.setRotation({p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w});
+  if (frame != params_.node.map_frame) {
+    try {
+      const geometry_msgs::TransformStamped m = tf_.lookupTransform(params_.node.map_frame, frame, ros::Time(0));
+      tf2::Transform tr;
+      tr.setOrigin({m.transform.translation.x, m.transform.translation.y, m.transform.translation.z});
+      tr.setRotation({m.transform.rotation.x, m.transform.rotation.y, m.transform.rotation.z, m.transform.rotation.w});
+      pose = tr * pose;
+    } catch (const tf2::TransformException& e) {
+      ++counts_["pose_lost"];
+      return hold(t, "pose lost: no transform " + params_.node.map_frame + " <- " + frame);
+    }
+  }
+  double roll, pitch, yaw;
+  tf2::Matrix3x3(pose.getRotation()).getRPY(roll, pitch, yaw);
+  const Pose2 pose2{pose.getOrigin().x(), pose.getOrigin().y(), yaw};
+  // REP 103: pitch about y (left) is positive nose down; uphill is nose up.
+  drive(t, pose2, odom->twist.twist.linear.x, -pitch);
+}
+
+void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, double uphill_pitch) {
+  const PlannerNodeConfig& c = params_.node;
+  if (!goal_) {
+    publishCommand(t, ssma_msgs::DriveCommand::SPEED, 0.0, 0.0, 0.0, 0);
+    state_ = "idle";
+    reason_.clear();
+    return;
+  }
+  if (!have_obstacles_) return hold(t, "waiting for the obstacle cells (ground_truth/terrain)");
+  if (c.costs == CostSource::kCostmap) {
+    if (!have_costmap_) return hold(t, "waiting for the first mobility/costmap");
+    const double age = (ros::Time::now() - last_costmap_).toSec();
+    if (age > c.costmap_timeout) {
+      ++counts_["stale_costmap_ticks"];
+      return hold(t, fmt("costmap stale: the last one is %.1f s old", age));
+    }
+  }
+  if (action_->isActive() && goal_->from_action) {
+    move_base_msgs::MoveBaseFeedback f;
+    f.base_position.header.stamp = t;
+    f.base_position.header.frame_id = c.map_frame;
+    f.base_position.pose.position.x = pose.x;
+    f.base_position.pose.position.y = pose.y;
+    f.base_position.pose.orientation.z = std::sin(pose.yaw / 2);
+    f.base_position.pose.orientation.w = std::cos(pose.yaw / 2);
+    action_->publishFeedback(f);
+  }
+  const double to_goal = std::hypot(goal_->x - pose.x, goal_->y - pose.y);
+  if (to_goal <= c.goal_tolerance) {
+    endGoal(true, fmt("goal reached in %.1f s", (t - goal_->since).toSec()));
+    return hold(t, "goal reached");
+  }
+  if ((t - goal_->since).toSec() > c.goal_timeout) {
+    endGoal(false, fmt("aborted: the goal was not reached in %.0f s (goal_timeout)", c.goal_timeout));
+    return hold(t, "goal timed out");
+  }
+  // A stuck vehicle frees itself (driver.yaml's recovery) before anything is planned.
+  RawCommand raw;
+  const StuckRecovery::State rs = recovery_.update(t.toSec(), last_command_speed_, speed, &raw);
+  if (rs == StuckRecovery::State::kGaveUp) {
+    endGoal(false, fmt("aborted: stuck, the recovery gave up after %.0f s", params_.recovery.recovery_timeout));
+    recovery_.reset();
+    return hold(t, "stuck: gave up");
+  }
+  if (rs == StuckRecovery::State::kRecovering) {
+    publishCommand(t, ssma_msgs::DriveCommand::RAW, 0.0, 0.0, raw.accelerator, raw.direction);
+    state_ = "recover";
+    reason_ = "stuck: rocking free";
+    tilt_.reset();
+    return;
+  }
+  if (map_dirty_) {
+    map_.rebuild();
+    map_dirty_ = false;
+  }
+  // Replan every replan_period, and at once when the path ahead is blocked.
+  bool need = path_.empty() || last_plan_.isZero() || (t - last_plan_).toSec() >= c.replan_period;
+  if (!path_.empty()) {
+    path_index_ = nearestOnPath(path_, pose.x, pose.y, path_index_ > 20 ? path_index_ - 20 : 0);
+    if (global_.firstBlocked(map_, path_, path_index_, c.blocked_lookahead) != GlobalPlanner::npos) {
+      ++counts_["path_blocked"];
+      need = true;
+      path_.clear();
+    }
+  }
+  if (need && !replan(t, pose) && path_.empty()) {
+    if ((t - last_plan_ok_).toSec() > c.unreachable_timeout) {
+      endGoal(false, "aborted: unreachable for " + fmt("%.0f s", c.unreachable_timeout) + ": " + reason_);
+      return hold(t, "goal unreachable");
+    }
+    return hold(t, "no plan: " + reason_);
+  }
+  // The tilt passes.
+  double remaining = 0.0;
+  for (size_t i = path_index_ + 1; i < path_.size() && remaining <= params_.planner.teb.horizon; ++i)
+    remaining += std::hypot(path_[i].x - path_[i - 1].x, path_[i].y - path_[i - 1].y);
+  const auto t0 = std::chrono::steady_clock::now();
+  const TiltPlan tp = tilt_.plan(map_, path_, pose, speed, uphill_pitch, remaining <= params_.planner.teb.horizon);
+  const double tms = ms(std::chrono::steady_clock::now() - t0);
+  tilt_ms_sum_ += tms;
+  tilt_ms_max_ = std::max(tilt_ms_max_, tms);
+  ++tilt_cycles_;
+  max_tilt_deg_ = tp.max_feasible_tilt_deg;
+  slope_ahead_deg_ = tp.slope_ahead_deg;
+  std_msgs::Float32 mt;
+  mt.data = static_cast<float>(tp.max_feasible_tilt_deg);
+  tilt_pub_.publish(mt);
+  if (band_pub_.getNumSubscribers() > 0 && tp.chosen >= 0) publishPath(band_pub_, tp.passes[tp.chosen].band.band.poses, t);
+  for (size_t k = 0; k < pass_pubs_.size() && k < tp.passes.size(); ++k)
+    if (pass_pubs_[k].getNumSubscribers() > 0) publishPath(pass_pubs_[k], tp.passes[k].band.band.poses, t);
+  if (tp.stop) {
+    ++counts_["stops_" + std::string(tp.passes[tp.chosen].band.torque_limited || tp.passes[tp.chosen].band.traction_limited ? "slope" : "collision")];
+    if (tp.passes[tp.chosen].band.modelLimited()) {
+      // Ground too steep ahead: it is an obstacle from now on; plan round it.
+      const Band& b = tp.passes[tp.chosen].band.band;
+      double along = 0.0;
+      for (size_t i = 1; i < b.poses.size() && along < 1.5; ++i) {
+        along += std::hypot(b.poses[i].x - b.poses[i - 1].x, b.poses[i].y - b.poses[i - 1].y);
+        if (along > 0.5) map_.markObstacle(b.poses[i].x, b.poses[i].y);
+      }
+      map_.rebuild();
+      path_.clear();
+    }
+    tilt_.reset();
+    return hold(t, tp.reason);
+  }
+  publishCommand(t, ssma_msgs::DriveCommand::SPEED, tp.speed, tp.steering, 0.0, 1);
+  last_command_speed_ = tp.speed;
+  state_ = "drive";
+  reason_ = tp.reason;
+}
+
+bool PlannerNode::replan(const ros::Time& t, const Pose2& pose) {
+  const auto t0 = std::chrono::steady_clock::now();
+  GlobalPlan plan = global_.plan(map_, pose, goal_->x, goal_->y);
+  global_ms_last_ = ms(std::chrono::steady_clock::now() - t0);
+  global_ms_max_ = std::max(global_ms_max_, global_ms_last_);
+  last_plan_ = t;
+  ++counts_["replans"];
+  if (!plan.ok) {
+    ++counts_["plan_failures"];
+    reason_ = plan.reason;
+    return false;
+  }
+  last_plan_ok_ = t;
+  // Keep the current path unless the new one is clearly cheaper on today's map.
+  if (!path_.empty()) {
+    const double current = global_.pathCost(map_, path_, path_index_);
+    if (std::isfinite(current) && plan.cost >= params_.planner.global.replace_ratio * current) return true;
+  }
+  path_ = std::move(plan.poses);
+  path_index_ = 0;
+  tilt_.reset();
+  ++counts_["paths_replaced"];
+  publishPath(global_pub_, path_, t);
+  return true;
+}
+
+void PlannerNode::publishCommand(const ros::Time& t, uint8_t mode, double speed, double steering, double accelerator,
+                                 int direction) {
+  ssma_msgs::DriveCommand m;
+  m.header.stamp = t;
+  m.header.frame_id = "base_link";
+  m.mode = mode;
+  m.speed = static_cast<float>(speed);
+  m.steering_angle = static_cast<float>(steering);
+  m.accelerator = static_cast<float>(accelerator);
+  m.direction = static_cast<int8_t>(direction);
+  cmd_pub_.publish(m);
+}
+
+void PlannerNode::publishPath(ros::Publisher& pub, const std::vector<Pose2>& poses, const ros::Time& t) {
+  nav_msgs::Path path;
+  path.header.stamp = t;
+  path.header.frame_id = params_.node.map_frame;
+  path.poses.reserve(poses.size());
+  for (const Pose2& q : poses) {
+    geometry_msgs::PoseStamped s;
+    s.header = path.header;
+    s.pose.position.x = q.x;
+    s.pose.position.y = q.y;
+    s.pose.orientation.z = std::sin(q.yaw / 2);
+    s.pose.orientation.w = std::cos(q.yaw / 2);
+    path.poses.push_back(s);
+  }
+  pub.publish(path);
+}
+
+void PlannerNode::publishDiagnostics(const ros::Time& t) {
+  diagnostic_msgs::DiagnosticArray a;
+  a.header.stamp = t;
+  diagnostic_msgs::DiagnosticStatus s;
+  s.name = "planner";
+  s.hardware_id = "ssma_planner";
+  s.level = state_ == "hold" && goal_ ? diagnostic_msgs::DiagnosticStatus::WARN : diagnostic_msgs::DiagnosticStatus::OK;
+  s.message = state_ + (reason_.empty() ? "" : ": " + reason_);
+  auto kv = [&](const std::string& k, const std::string& v) {
+    diagnostic_msgs::KeyValue x;
+    x.key = k;
+    x.value = v;
+    s.values.push_back(x);
+  };
+  kv("state", state_);
+  kv("costs", toString(params_.node.costs));
+  kv("obstacles", params_.node.obstacles);
+  kv("goal", goal_ ? fmt("%.2f", goal_->x) + " " + fmt("%.2f", goal_->y) : "none");
+  kv("max_tilt_deg", fmt("%.0f", max_tilt_deg_));
+  kv("slope_ahead_deg", fmt("%.1f", slope_ahead_deg_));
+  kv("obstacle_cells", std::to_string(map_.obstacleCells()));
+  kv("steep_cells", std::to_string(map_.steepCells()));
+  kv("global_ms_last", fmt("%.1f", global_ms_last_));
+  kv("global_ms_max", fmt("%.1f", global_ms_max_));
+  kv("tilt_ms_mean", fmt("%.1f", tilt_cycles_ ? tilt_ms_sum_ / tilt_cycles_ : 0.0));
+  kv("tilt_ms_max", fmt("%.1f", tilt_ms_max_));
+  kv("stuck_events", std::to_string(recovery_.stuckEvents()));
+  kv("recoveries", std::to_string(recovery_.recoveries()));
+  for (const char* k : {"goals_accepted", "goals_refused", "goals_reached", "goals_aborted", "replans", "plan_failures",
+                        "paths_replaced", "path_blocked", "stops_slope", "stops_collision", "stale_costmap_ticks",
+                        "pose_lost", "dropped_nan_odometry", "dropped_bad_costmap", "dropped_costmap_frame",
+                        "dropped_bad_terrain_grid", "time_jumped_back"})
+    kv(k, std::to_string(counts_[k]));
+  a.status.push_back(s);
+  diag_pub_.publish(a);
+}
+
+}  // namespace ssma_planner

@@ -1,0 +1,139 @@
+// planner_node: drives the vehicle to a goal on the mobility map.
+//
+// In: goals from /move_base_simple/goal (rviz's "2D Nav Goal") or the move_base action
+// (move_base_msgs/MoveBaseAction); the pose and speed of base_link from ~odom_topic
+// (ground_truth/odom, or vo/odom), put into the map frame through TF; the costs from
+// /mobility/costmap (~costs: costmap, the mobility-aware planner), from the simulator's
+// /ground_truth/terrain classes (ground_truth, the oracle) or none (the mobility-unaware
+// planner); the obstacle cells (100) of /ground_truth/terrain (~obstacles: ground_truth).
+// Out: /cmd_drive (ssma_msgs/DriveCommand, SPEED mode; RAW while freeing a stuck vehicle) at
+// ~control_rate Hz of sim time, computed on the odometry sample that is the newest state at
+// each tick and stamped with the tick (as driver_node does, so that a simulator in lockstep
+// waits for it); planner/global_plan, planner/path (the chosen band) and
+// planner/tilt_paths/deg_NN (nav_msgs/Path); planner/max_tilt (std_msgs/Float32, deg: the
+// steepest tilt at which the plan stays feasible, NaN when none); /diagnostics.
+//
+// The vehicle holds (speed 0) with no goal, before the obstacles arrive, with a stale
+// costmap, a lost pose (NaN, no transform) or no plan; a goal that is not finite, in another
+// frame without a transform, outside the map or inside an obstacle is refused with the
+// reason (the action's status text and a log line); one without a plan for
+// ~unreachable_timeout s, or not reached in ~goal_timeout s, or on which the stuck recovery
+// gave up, is aborted.
+#pragma once
+
+#include <actionlib/server/simple_action_server.h>
+#include <move_base_msgs/MoveBaseAction.h>
+#include <ros/ros.h>
+#include <tf2_ros/buffer.h>
+#include <tf2_ros/transform_listener.h>
+
+#include <geometry_msgs/PoseStamped.h>
+#include <nav_msgs/OccupancyGrid.h>
+#include <nav_msgs/Odometry.h>
+#include <nav_msgs/Path.h>
+
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "planner_node_config.h"
+#include "ssma_planner/global_planner.h"
+#include "ssma_planner/recovery.h"
+#include "ssma_planner/tilt_planner.h"
+
+namespace ssma_planner {
+
+/// Every parameter of the node, read and validated before the node starts.
+struct PlannerParams {
+  PlannerNodeConfig node;
+  PlannerConfig planner;
+  RecoveryConfig recovery;
+};
+/// From the private namespace; ConfigError names the first bad key.
+PlannerParams readPlannerParams(const ros::NodeHandle& pnh);
+
+/// The control instants k * period of sim time and the odometry sample serving each: tick t is
+/// served by the sample stamped s with s <= t < s + odom_period (driver_node's rule).
+class ControlTicks {
+ public:
+  ControlTicks(double period, double odom_period) : period_(period), odom_period_(odom_period) {}
+  /// The ticks a sample stamped `stamp` serves, in order; false when time went backwards.
+  bool due(double stamp, std::vector<double>* ticks);
+  double period() const { return period_; }
+
+ private:
+  double period_, odom_period_;
+  long next_ = 1;
+  double last_ = -1e300;
+};
+
+class PlannerNode {
+ public:
+  PlannerNode(ros::NodeHandle& nh, const PlannerParams& params);
+  /// Waits (wall time, up to `timeout` s) for the simulator's connections, then sends the ready
+  /// message (a hold stamped 0: a simulator in lockstep starts on it).
+  void start(double timeout);
+
+ private:
+  using ActionServer = actionlib::SimpleActionServer<move_base_msgs::MoveBaseAction>;
+
+  void onOdom(const nav_msgs::Odometry::ConstPtr& msg);
+  void onTerrain(const nav_msgs::OccupancyGrid::ConstPtr& msg);
+  void onCostmap(const nav_msgs::OccupancyGrid::ConstPtr& msg);
+  void onSimpleGoal(const geometry_msgs::PoseStamped::ConstPtr& msg);
+  void onActionGoal();
+  void onActionPreempt();
+
+  /// The goal's reason for refusal ("" when accepted, and then it is the goal).
+  std::string setGoal(const geometry_msgs::PoseStamped& goal, bool from_action, const ros::Time& now);
+  void endGoal(bool success, const std::string& text);
+  void tick(const ros::Time& t, const nav_msgs::Odometry* odom);
+  void drive(const ros::Time& t, const Pose2& pose, double speed, double uphill_pitch);
+  bool replan(const ros::Time& t, const Pose2& pose);
+  void hold(const ros::Time& t, const std::string& why);
+  void publishCommand(const ros::Time& t, uint8_t mode, double speed, double steering, double accelerator, int direction);
+  void publishPath(ros::Publisher& pub, const std::vector<Pose2>& poses, const ros::Time& t);
+  void publishDiagnostics(const ros::Time& t);
+  static GridGeometry geometryOf(const nav_msgs::OccupancyGrid& g);
+
+  PlannerParams params_;
+  ros::NodeHandle nh_;
+  tf2_ros::Buffer tf_;
+  tf2_ros::TransformListener tf_listener_;
+  ros::Publisher cmd_pub_, global_pub_, band_pub_, tilt_pub_, diag_pub_;
+  std::vector<ros::Publisher> pass_pubs_;
+  ros::Subscriber odom_sub_, terrain_sub_, costmap_sub_, goal_sub_;
+  std::unique_ptr<ActionServer> action_;
+  ControlTicks ticks_;
+
+  PlanningMap map_;
+  bool map_dirty_ = false;
+  bool have_obstacles_ = false;
+  GlobalPlanner global_;
+  TiltPlanner tilt_;
+  StuckRecovery recovery_;
+
+  struct Goal {
+    double x = 0, y = 0;
+    ros::Time since;
+    bool from_action = false;
+  };
+  std::optional<Goal> goal_;
+  std::vector<Pose2> path_;
+  size_t path_index_ = 0;
+  ros::Time last_plan_, last_plan_ok_, last_costmap_;
+  bool have_costmap_ = false;
+  double last_command_speed_ = 0.0;
+  std::string state_ = "idle";  //!< what the last tick did
+  std::string reason_;           //!< why it holds, or what limits the plan
+  double max_tilt_deg_ = std::numeric_limits<double>::quiet_NaN();
+  double slope_ahead_deg_ = 0.0;
+  ros::Time last_diagnostics_;
+  std::map<std::string, long> counts_;  //!< faults and events by name (diagnostics)
+  double global_ms_last_ = 0, global_ms_max_ = 0, tilt_ms_sum_ = 0, tilt_ms_max_ = 0;
+  long tilt_cycles_ = 0;
+};
+
+}  // namespace ssma_planner

@@ -1,0 +1,83 @@
+#!/usr/bin/env python3
+"""rostest: planner_node drives the simulated vehicle to a goal 30 m away on flat ground
+(move_base action), and refuses bad goals with a reason while the vehicle stays still."""
+
+import math
+import sys
+import unittest
+
+import actionlib
+import rospy
+import rostest
+from actionlib_msgs.msg import GoalStatus
+from geometry_msgs.msg import PoseStamped
+from move_base_msgs.msg import MoveBaseAction, MoveBaseGoal
+from nav_msgs.msg import Odometry, Path
+
+
+def goal(x, y, frame="map"):
+    g = MoveBaseGoal()
+    g.target_pose.header.frame_id = frame
+    g.target_pose.header.stamp = rospy.Time.now()
+    g.target_pose.pose.position.x = x
+    g.target_pose.pose.position.y = y
+    g.target_pose.pose.orientation.w = 1.0
+    return g
+
+
+class PlannerFlatTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        rospy.init_node("planner_flat_test")
+        cls.odom = []
+        cls.plans = []
+        rospy.Subscriber("/ground_truth/odom", Odometry, lambda m: cls.odom.append(m), queue_size=1000)
+        rospy.Subscriber("/planner/global_plan", Path, lambda m: cls.plans.append(m), queue_size=10)
+        cls.client = actionlib.SimpleActionClient("move_base", MoveBaseAction)
+        assert cls.client.wait_for_server(rospy.Duration(60.0)), "no move_base action server"
+
+    def position(self):
+        p = self.odom[-1].pose.pose.position
+        return p.x, p.y
+
+    def refused(self, g, reason):
+        self.client.send_goal(g)
+        self.assertTrue(self.client.wait_for_result(rospy.Duration(30.0)))
+        self.assertEqual(self.client.get_state(), GoalStatus.ABORTED)
+        text = self.client.get_goal_status_text()
+        self.assertIn(reason, text)
+        return text
+
+    def test_1_bad_goals_refused_vehicle_still(self):
+        while not self.odom and not rospy.is_shutdown():
+            rospy.sleep(0.1)
+        x0, y0 = self.position()
+        self.refused(goal(500.0, 0.0), "outside the map")
+        self.refused(goal(float("nan"), 0.0), "not a finite")
+        self.refused(goal(10.0, 0.0, frame="no_such_frame"), "no transform")
+        rospy.sleep(2.0)
+        x1, y1 = self.position()
+        self.assertLess(math.hypot(x1 - x0, y1 - y0), 0.2, "the vehicle moved on a refused goal")
+
+    def test_2_reaches_a_goal_30_m_away(self):
+        x0, y0 = self.position()
+        gx, gy = x0 + 30.0 * math.cos(0.3), y0 + 30.0 * math.sin(0.3)
+        t0 = rospy.Time.now().to_sec()
+        self.client.send_goal(goal(gx, gy))
+        self.assertTrue(self.client.wait_for_result(rospy.Duration(200.0)), "no result in 200 s")
+        self.assertEqual(self.client.get_state(), GoalStatus.SUCCEEDED, self.client.get_goal_status_text())
+        x1, y1 = self.position()
+        took = rospy.Time.now().to_sec() - t0
+        rospy.loginfo("planner_flat: reached (%.1f, %.1f) %.2f m from the goal in %.1f sim-s", x1, y1,
+                      math.hypot(gx - x1, gy - y1), took)
+        self.assertLess(math.hypot(gx - x1, gy - y1), 2.0)
+        self.assertLess(took, 60.0, "30 m at 1.5 m/s should take about 20 s")
+        self.assertTrue(self.plans, "no global plan published")
+        # Stopped there: the vehicle holds after the goal.
+        rospy.sleep(3.0)
+        x2, y2 = self.position()
+        self.assertLess(math.hypot(x2 - x1, y2 - y1), 1.5)
+
+
+if __name__ == "__main__":
+    rostest.rosrun("ssma_tests", "planner_flat", PlannerFlatTest, sys.argv)
