@@ -14,10 +14,14 @@ obstacles: ground_truth         # obstacle cells (100) of /ground_truth/terrain
 goal_tolerance: 1.5             # m
 replan_period: 1.0              # s of sim time between global replans
 blocked_lookahead: 8.0          # m of the path checked each cycle; blocked there: replan at once
+max_path_deviation: 1.0         # m off the path: a new path from where the vehicle is
 costmap_timeout: 10.0           # s without a costmap before the vehicle holds (costs: costmap)
 goal_timeout: 300.0             # s on one goal before it is aborted
 unreachable_timeout: 10.0       # s without a global plan before the goal is aborted
 publish_passes: true            # planner/tilt_paths/deg_00 ... deg_40
+backoff_distance: 2.0           # m reversed straight after a slope stop or with no forward path (0: never)
+backoff_speed: 0.5              # m/s
+heights_dir: ""                 # a sim ground-truth folder whose heights are known in advance (the oracle); "": none
 grid:                           # the planner's lattice: the world (config/world.yaml), cells
   resolution: 0.25              # centred on multiples of resolution (map.yaml's grid anchor)
   size_x: 100.0
@@ -55,7 +59,7 @@ teb:
   horizon: 6.0                  # m of the global path in the band
   spacing: 0.3                  # m between poses
   max_speed: 1.5                # m/s cruise
-  creep_speed: 0.3              # m/s on ground the vehicle model says does not hold it
+  creep_speed: 0.5              # m/s on ground the vehicle model says does not hold it (above driver.yaml stuck_min_command)
   min_dt: 0.02                  # s
   min_turning_radius: 1.8       # m
   clearance: 0.25               # m

@@ -15,7 +15,15 @@
   <arg name="stats_file" default=""/>
   <arg name="stop_after" default="0.0"/>
   <arg name="planner_config" default="$(dirname)/../config/planner.yaml"/>
-  <arg name="learning_dir" default=""/>
+  <arg name="goal_timeout" default="300.0"/>         <!-- s of sim time on one goal -->
+  <!-- a ground-truth folder whose heights the planner knows in advance (the oracle); "": none -->
+  <arg name="heights_dir" default=""/>
+  <!-- costs:=costmap only: the LSTM (ssma train-lstm), the frozen feature extractor (ssma
+       train-cnn) and the combined model's head to start from (ssma train-ssl checkpoint.pt,
+       copied: ssl_node saves its online head there) -->
+  <arg name="lstm" default=""/>
+  <arg name="extractor" default=""/>
+  <arg name="head" default=""/>
   <arg name="required" default="true"/>
 
   <include file="$(dirname)/sim.launch">
@@ -38,5 +46,15 @@
     <rosparam command="load" file="$(dirname)/../config/terrain.yaml"/>
     <rosparam command="load" file="$(dirname)/../config/driver.yaml" ns="recovery"/>
     <param name="costs" value="$(arg costs)"/>
+    <param name="goal_timeout" type="double" value="$(arg goal_timeout)"/>
+    <param name="heights_dir" value="$(arg heights_dir)"/>
   </node>
+
+  <include if="$(eval costs == 'costmap' and lstm != '')" file="$(dirname)/ssl.launch">
+    <arg name="lstm" value="$(arg lstm)"/>
+    <arg name="extractor" value="$(arg extractor)"/>
+    <arg name="checkpoint_path" value="$(arg head)"/>
+    <arg name="autosave_period" value="0.0"/>
+    <arg name="map" value="true"/>
+  </include>
 </launch>

@@ -11,7 +11,8 @@ find_package(catkin REQUIRED COMPONENTS roscpp std_msgs nav_msgs geometry_msgs d
 find_package(Eigen3 REQUIRED)
 find_package(Ceres REQUIRED)
 find_package(Threads REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(yaml-cpp REQUIRED)
 
 catkin_package(INCLUDE_DIRS include LIBRARIES ssma_planner_core)
 

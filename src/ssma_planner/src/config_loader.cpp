@@ -59,6 +59,7 @@ void loadPlannerConfig(const YAML::Node& root, PlannerConfig* config, RecoveryCo
     v.positive("width", &p.width, 20.0);
     v.positive("mass", &p.mass, 1e5);
     v.positive("wheelbase", &p.wheelbase, 20.0);
+    v.positive("track", &p.track, 20.0);
     v.positive("wheel_radius", &p.wheel_radius, 5.0);
     v.positive("motor_max_torque", &p.motor_max_torque, 1e4);
     v.positive("motor_base_speed", &p.motor_base_speed, 1e5);

@@ -42,6 +42,7 @@ PlanningMap::PlanningMap(const GridGeometry& geometry, const CostParams& cost, c
   const size_t n = geo_.size();
   cost_.assign(n, -1);
   obstacle_.assign(n, 0);
+  marks_.assign(n, 0);
   height_.assign(n, std::numeric_limits<float>::quiet_NaN());
   for (int c = 0; c < 3; ++c) steepest_[c] = steepestTilt(vehicle_, cost_params_.ground[c], tilt_.min_accel);
   // Ground that cannot hold the vehicle on the flat is its traction's problem, not its slope's:
@@ -88,6 +89,13 @@ void PlanningMap::markObstacle(double x, double y) {
   if (geo_.cellOf(x, y, &c, &r)) obstacle_[static_cast<size_t>(r) * geo_.width + c] = 1;
 }
 
+void PlanningMap::markSteep(double x, double y) {
+  int c, r;
+  if (geo_.cellOf(x, y, &c, &r)) marks_[static_cast<size_t>(r) * geo_.width + c] = 1;
+}
+
+void PlanningMap::clearMarks() { std::fill(marks_.begin(), marks_.end(), uint8_t(0)); }
+
 int PlanningMap::classOfCost(int cost) const {
   if (cost < 0) return cost_params_.unknown_class;
   int best = 0;
@@ -109,7 +117,7 @@ void PlanningMap::rebuild() {
   penalty_.resize(n);
   slope_.assign(n, std::numeric_limits<float>::quiet_NaN());
   lethal_.assign(n, 0);
-  obstacle_cells_ = steep_cells_ = 0;
+  obstacle_cells_ = steep_cells_ = marked_cells_ = 0;
   for (size_t i = 0; i < n; ++i) {
     const int cost = cost_[i] > 100 ? 100 : cost_[i];
     class_[i] = static_cast<int8_t>(cost_params_.use_mobility ? classOfCost(cost) : cost_params_.unaware_class);
@@ -117,6 +125,29 @@ void PlanningMap::rebuild() {
     if (obstacle_[i]) {
       lethal_[i] = 1;
       ++obstacle_cells_;
+    } else if (marks_[i]) {
+      lethal_[i] = 1;
+      ++marked_cells_;
+    }
+  }
+  // The vehicle centred on a cell has its wheels up to hypot(wheelbase, track) / 2 away: a
+  // path along a patch's edge puts them in it. Cost and class are the worst within that radius
+  // (grey dilation of the cost, erosion of the class: low is 0).
+  {
+    const double reach = 0.5 * std::hypot(vehicle_.wheelbase, vehicle_.track);
+    const int k = static_cast<int>(std::ceil(reach / geo_.resolution));
+    if (k > 0) {
+      cv::Mat disc = cv::Mat::zeros(2 * k + 1, 2 * k + 1, CV_8U);
+      for (int dy = -k; dy <= k; ++dy)
+        for (int dx = -k; dx <= k; ++dx)
+          if (std::hypot(dx, dy) * geo_.resolution <= reach + 1e-9) disc.at<uint8_t>(dy + k, dx + k) = 1;
+      cv::Mat pen(H, W, CV_32F, penalty_.data());
+      cv::dilate(pen, pen, disc, cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
+      cv::Mat cls(H, W, CV_8S, class_.data());
+      cv::Mat cls8;
+      cls.convertTo(cls8, CV_8U);
+      cv::erode(cls8, cls8, disc, cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
+      for (size_t i = 0; i < n; ++i) class_[i] = static_cast<int8_t>(cls8.data[i]);
     }
   }
   // Slopes from central differences where both neighbours' heights are known.
@@ -140,7 +171,7 @@ void PlanningMap::rebuild() {
   cv::Mat dist;
   const float cap = static_cast<float>(std::hypot(W, H) * geo_.resolution);
   clearance_.resize(n);
-  if (obstacle_cells_ + steep_cells_ == 0) {
+  if (obstacle_cells_ + steep_cells_ + marked_cells_ == 0) {
     std::fill(clearance_.begin(), clearance_.end(), cap);
     return;
   }

@@ -156,20 +156,47 @@ TiltPlan TiltPlanner::plan(const PlanningMap& map, const std::vector<Pose2>& pat
   if (std::isfinite(uphill_pitch)) grade = std::max(grade, uphill_pitch);
   out.slope_ahead_deg = grade * 180.0 / M_PI;
   const double step = config_.tilt.step_deg;
-  int chosen = static_cast<int>(std::ceil((out.slope_ahead_deg - config_.tilt.slope_tolerance_deg) / step - 1e-9));
-  out.chosen = std::clamp(chosen, 0, passes - 1);
+  const int up = std::clamp(
+      static_cast<int>(std::ceil((out.slope_ahead_deg - config_.tilt.slope_tolerance_deg) / step - 1e-9)), 0,
+      passes - 1);
   for (int k = 0; k < passes; ++k)
     if (out.passes[k].band.feasible) out.max_feasible_tilt_deg = out.passes[k].tilt_deg;
 
+  // Does the ground ahead hold the vehicle at the slope measured (not rounded up)? The slope,
+  // not the ground, is beyond it where a pose's ground holds the flat but not that slope.
+  bool beyond = false;
+  bool torque = false;
+  int beyond_class = -1;
+  along = 0.0;
+  for (size_t i = 0; i < b0.poses.size(); ++i) {
+    if (i > 0) along += std::hypot(b0.poses[i].x - b0.poses[i - 1].x, b0.poses[i].y - b0.poses[i - 1].y);
+    if (along > config_.teb.feasibility_horizon) break;
+    const int c = map.classAt(b0.poses[i].x, b0.poses[i].y);
+    const GroundParams& g = map.costParams().ground[c];
+    const SlopeLimits at = slopeLimits(config_.vehicle, g, grade, config_.tilt.min_accel);
+    if (!at.feasible() && slopeLimits(config_.vehicle, g, 0.0, config_.tilt.min_accel).feasible()) {
+      beyond = true;
+      torque = !at.torque_ok;
+      beyond_class = c;
+      break;
+    }
+  }
+  // The pass: the one rounded up when it is feasible; when only the rounding makes it
+  // infeasible (the slope itself is held), the steepest feasible pass below it.
+  out.chosen = up;
+  if (!out.passes[up].band.feasible && !beyond)
+    for (int k = up - 1; k >= 0; --k)
+      if (out.passes[k].band.feasible) {
+        out.chosen = k;
+        break;
+      }
   const BandResult& c = out.passes[out.chosen].band;
   out.speed = c.speed;
   out.steering = c.steering;
-  // The slope, not the ground, is what the vehicle cannot take: its pass fails the vehicle
-  // model where the flat pass does not.
-  if (c.modelLimited() && !out.passes[0].band.modelLimited()) {
+  if (beyond) {
     out.stop = true;
     out.reason = "slope ahead " + std::to_string(static_cast<int>(std::lround(out.slope_ahead_deg))) + " deg: the " +
-                 (c.torque_limited ? "motor stalls" : "wheels spin") + " on this ground";
+                 (torque ? "motor stalls" : "wheels spin") + " on " + className(beyond_class) + " ground";
   } else if (c.collides) {
     out.stop = true;
     out.reason = c.reason;

@@ -159,7 +159,9 @@ TEST(PlanningMap, PastesWindowsOnItsLattice) {
   m.pasteCosts(w, std::vector<int8_t>(8, 90));
   m.rebuild();
   EXPECT_EQ(m.classAt(2.1, -0.9), kLow);
-  EXPECT_EQ(m.classAt(1.9, -0.9), c.cost.unknown_class);
+  // The vehicle centred within its wheels' reach (0.55 m) of the patch has a wheel in it.
+  EXPECT_EQ(m.classAt(1.6, -0.9), kLow);
+  EXPECT_EQ(m.classAt(1.2, -0.9), c.cost.unknown_class);
   EXPECT_GT(m.penaltyAt(2.1, -0.9), 10.0);
   w.origin_x = 2.1;  // off the lattice
   EXPECT_THROW(m.pasteCosts(w, std::vector<int8_t>(8, 90)), std::invalid_argument);

@@ -162,12 +162,25 @@ TEST(TiltPasses, ARampBeyondTheMotorStopsTheVehicle) {
   EXPECT_DOUBLE_EQ(plan.passes[plan.chosen].tilt_deg, 30.0);
   EXPECT_TRUE(plan.stop);
   EXPECT_NE(plan.reason.find("motor stalls"), std::string::npos) << plan.reason;
+  EXPECT_NE(plan.reason.find("high ground"), std::string::npos) << plan.reason;
   EXPECT_EQ(plan.speed, 0.0);
   // A gentle pitch from the IMU picks the 5 deg pass and drives.
   PlanningMap flat = flatMap(c);
   const TiltPlan gentle = TiltPlanner(c).plan(flat, path, {0, 0, 0}, 1.0, 4.0 * M_PI / 180, false);
   EXPECT_EQ(gentle.chosen, 1);
   EXPECT_FALSE(gentle.stop);
+  // 7 deg on medium ground (which holds ~9 deg): the 10 deg pass is infeasible, the slope is
+  // not: the 5 deg pass drives.
+  PlanningMap gravel = flatMap(c, 40.0, 40);
+  const TiltPlan seven = TiltPlanner(c).plan(gravel, path, {0, 0, 0}, 1.0, 7.0 * M_PI / 180, false);
+  EXPECT_FALSE(seven.passes[2].band.feasible);
+  EXPECT_EQ(seven.chosen, 1);
+  EXPECT_FALSE(seven.stop) << seven.reason;
+  EXPECT_GT(seven.speed, 0.2);
+  // 12 deg on it: beyond the motor there, a stop.
+  const TiltPlan twelve = TiltPlanner(c).plan(gravel, path, {0, 0, 0}, 1.0, 12.0 * M_PI / 180, false);
+  EXPECT_TRUE(twelve.stop);
+  EXPECT_NE(twelve.reason.find("medium ground"), std::string::npos) << twelve.reason;
 }
 
 TEST(TiltPasses, SameResultOnOneThreadOrMany) {

@@ -123,11 +123,15 @@ std::vector<int8_t> World::classGrid() const {
     const int r = static_cast<int>(std::ceil(o.radius / resolution));
     const int cx = static_cast<int>(std::lround((o.position.x() - origin_x) / resolution));
     const int cy = static_cast<int>(std::lround((o.position.y() - origin_y) / resolution));
-    for (int iy = std::max(0, cy - r); iy <= std::min(ny - 1, cy + r); ++iy) {
-      for (int ix = std::max(0, cx - r); ix <= std::min(nx - 1, cx + r); ++ix) {
-        const double dx = origin_x + ix * resolution - o.position.x();
-        const double dy = origin_y + iy * resolution - o.position.y();
-        if (dx * dx + dy * dy <= o.radius * o.radius) grid[static_cast<size_t>(iy) * nx + ix] = 100;
+    // Every cell the obstacle's disc overlaps: a trunk thinner than a cell's half-diagonal can
+    // fall between cell centres, and an obstacle missing from the grid is one the driver and the
+    // planner drive into.
+    const double h = 0.5 * resolution;
+    for (int iy = std::max(0, cy - r - 1); iy <= std::min(ny - 1, cy + r + 1); ++iy) {
+      for (int ix = std::max(0, cx - r - 1); ix <= std::min(nx - 1, cx + r + 1); ++ix) {
+        const double dx = std::max(0.0, std::abs(origin_x + ix * resolution - o.position.x()) - h);
+        const double dy = std::max(0.0, std::abs(origin_y + iy * resolution - o.position.y()) - h);
+        if (dx * dx + dy * dy < o.radius * o.radius) grid[static_cast<size_t>(iy) * nx + ix] = 100;
       }
     }
   }

@@ -132,6 +132,29 @@ TEST(World, ObstaclesInGroundTruthAndSpawnIsClear) {
   for (const Obstacle& o : w.obstacles) EXPECT_NEAR(o.position.z(), w.height(o.position.x(), o.position.y()), 1e-9);
 }
 
+TEST(World, EveryObstacleIsInTheClassGridHoweverThin) {
+  // Trunks down to 0.15 m fell between the 0.25 m cell centres (half-diagonal 0.177 m): the
+  // driver and the planner drove into them. Every cell the disc overlaps is an obstacle now.
+  World thin = generate(5);
+  Obstacle o;
+  o.position = {0.1, 0.1, 0.0};  // 0.14 m from the nearest cell centre
+  o.radius = 0.12;
+  thin.obstacles = {o};
+  const auto g = thin.classGrid();
+  EXPECT_EQ(std::count(g.begin(), g.end(), int8_t(100)), 4) << "the four cells round (0.1, 0.1)";
+  for (uint64_t seed : {5u, 31u}) {
+    const World w = generate(seed);
+    const auto grid = w.classGrid();
+    for (const Obstacle& o : w.obstacles) {
+      const int ix = static_cast<int>(std::floor((o.position.x() - w.origin_x) / w.resolution + 0.5));
+      const int iy = static_cast<int>(std::floor((o.position.y() - w.origin_y) / w.resolution + 0.5));
+      if (ix < 0 || iy < 0 || ix >= w.nx || iy >= w.ny) continue;
+      EXPECT_EQ(grid[static_cast<size_t>(iy) * w.nx + ix], 100)
+          << "obstacle of radius " << o.radius << " at (" << o.position.x() << ", " << o.position.y() << ")";
+    }
+  }
+}
+
 TEST(World, GroundTruthFilesRoundTrip) {
   const World w = generate(2);
   const std::string dir = ::testing::TempDir() + "/ssma_gt_test";

@@ -16,6 +16,7 @@ struct VehicleParams {
   double width = 0.77;               //!< m
   double mass = 140.0;               //!< kg
   double wheelbase = 0.90;           //!< m
+  double track = 0.64;               //!< m, wheel centre to wheel centre across
   double wheel_radius = 0.17;        //!< m
   double motor_max_torque = 11.0;    //!< N m at the motor shaft
   double motor_base_speed = 230.0;   //!< rad/s: constant torque below, constant power above
@@ -87,7 +88,7 @@ struct TebConfig {
   double horizon = 6.0;            //!< m of the global path in the band
   double spacing = 0.3;            //!< m between the band's poses at the start
   double max_speed = 1.5;          //!< m/s: the cruise speed (at most the vehicle's max_speed)
-  double creep_speed = 0.3;        //!< m/s allowed on a pose the vehicle model says it cannot hold
+  double creep_speed = 0.5;        //!< m/s on a pose the vehicle model says does not hold it (above recovery stuck_min_command, so that a creep that does not move is noticed)
   double min_dt = 0.02;            //!< s, the shortest time interval
   double min_turning_radius = 1.8; //!< m at base_link
   double clearance = 0.25;         //!< m between the footprint and an obstacle cell

@@ -45,8 +45,12 @@ class PlanningMap {
   void clearCosts();
   /// The obstacle mask (1 lethal), laid out like pasteCosts' window (replaces what was there).
   void pasteObstacles(const GridGeometry& window, const std::vector<uint8_t>& obstacle);
-  /// One obstacle cell (x, y in m) more (e.g. ground found too steep while driving).
+  /// One obstacle cell (x, y in m) more.
   void markObstacle(double x, double y);
+  /// Ground found too steep while driving, at (x, y): lethal until clearMarks() (a new goal).
+  void markSteep(double x, double y);
+  void clearMarks();
+  int markedCells() const { return marked_cells_; }
   /// Ground heights (m, NaN unknown) laid out like pasteCosts' window.
   void pasteHeights(const GridGeometry& window, const std::vector<float>& height);
   /// Recomputes the derived products after the pastes; call before planning.
@@ -55,13 +59,16 @@ class PlanningMap {
   // Per cell (index row * width + col), after rebuild().
   int8_t cost(size_t i) const { return cost_[i]; }
   bool obstacle(size_t i) const { return obstacle_[i] != 0; }
-  /// An obstacle, or ground steeper than its class allows (slope_obstacles).
+  /// An obstacle, ground steeper than its class allows (slope_obstacles) or marked steep.
   bool lethal(size_t i) const { return lethal_[i] != 0; }
   /// m from the cell's centre to the nearest lethal cell's edge (up to the lattice's size).
   float clearance(size_t i) const { return clearance_[i]; }
-  /// Extra cost per metre (CostParams weight x (cost/100)^exponent; 0 with use_mobility off).
+  /// Extra cost per metre of the vehicle centred on the cell (CostParams weight x
+  /// (cost/100)^exponent of the worst cell under its wheels: the most within the wheels'
+  /// radius of the centre; 0 with use_mobility off).
   float penalty(size_t i) const { return penalty_[i]; }
-  /// Mobility class the vehicle model assumes on the cell.
+  /// Mobility class the vehicle model assumes for the vehicle centred on the cell: the worst
+  /// under its wheels (the same radius).
   int mobilityClass(size_t i) const { return class_[i]; }
   /// Ground slope in rad (NaN unknown).
   float slope(size_t i) const { return slope_[i]; }
@@ -92,6 +99,7 @@ class PlanningMap {
   std::array<double, 3> steepest_{};  //!< rad per class
   std::vector<int8_t> cost_;
   std::vector<uint8_t> obstacle_;
+  std::vector<uint8_t> marks_;
   std::vector<float> height_;
   std::vector<uint8_t> lethal_;
   std::vector<float> clearance_;
@@ -100,6 +108,7 @@ class PlanningMap {
   std::vector<float> slope_;
   int obstacle_cells_ = 0;
   int steep_cells_ = 0;
+  int marked_cells_ = 0;
 };
 
 }  // namespace ssma_planner

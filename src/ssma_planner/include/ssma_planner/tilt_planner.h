@@ -9,13 +9,15 @@
 //  - the slope-traversal estimate: the steepest tilt at which the plan stays feasible;
 //  - the command: that of the pass matching the slope ahead, i.e. the least tilt at or above
 //    the uphill grade measured along the band's first `slope_lookahead` m (map heights where
-//    known, and the IMU's pitch when the vehicle is already climbing), less
-//    `slope_tolerance_deg`. Rounding up is the conservative choice: the pass's limits are
-//    those of a slope at least as steep as the one ahead.
-//  - a stop when that pass is infeasible because the motor cannot climb it or because the
-//    band meets an obstacle (the node then marks the ground ahead and replans). A pass that
-//    is infeasible only for traction still drives: the global planner chose that ground as
-//    the least bad, and stopping on it would not make it better.
+//    known, and the pitch the vehicle already has), less `slope_tolerance_deg`. Rounding up is
+//    the conservative choice: the pass's limits are those of a slope at least as steep as the
+//    one ahead. When that pass is infeasible only because of the rounding (the vehicle model
+//    holds the ground ahead at the slope measured), the steepest feasible pass below it.
+//  - a stop when the slope itself is beyond the vehicle (the vehicle model holds a pose's
+//    ground within the feasibility horizon on the flat but not at the slope measured: the
+//    node marks the ground ahead and replans), or when the chosen band meets an obstacle. Ground
+//    that does not hold even the flat (low mobility) is not a stop: the global planner chose
+//    it as the least bad, and stopping on it would not make it better.
 #pragma once
 
 #include <array>

@@ -30,7 +30,7 @@ GridGeometry PlannerNodeConfig::geometry() const {
 const std::set<std::string>& plannerNodeKeys() {
   static const std::set<std::string> keys = {
       "map_frame", "odom_topic", "control_rate", "costs", "obstacles", "goal_tolerance", "replan_period",
-      "blocked_lookahead", "costmap_timeout", "goal_timeout", "unreachable_timeout", "publish_passes", "grid"};
+      "blocked_lookahead", "max_path_deviation", "costmap_timeout", "goal_timeout", "unreachable_timeout", "publish_passes", "backoff_distance", "backoff_speed", "heights_dir", "grid"};
   return keys;
 }
 
@@ -47,10 +47,14 @@ PlannerNodeConfig loadPlannerNodeConfig(const YAML::Node& root, std::vector<ssma
   r.positive("goal_tolerance", &c.goal_tolerance, 50.0);
   r.positive("replan_period", &c.replan_period, 600.0);
   r.positive("blocked_lookahead", &c.blocked_lookahead, 100.0);
+  r.positive("max_path_deviation", &c.max_path_deviation, 100.0);
   r.positive("costmap_timeout", &c.costmap_timeout, 3600.0);
   r.positive("goal_timeout", &c.goal_timeout, 1e6);
   r.positive("unreachable_timeout", &c.unreachable_timeout, 3600.0);
   r.boolean("publish_passes", &c.publish_passes);
+  r.number("backoff_distance", &c.backoff_distance, 0.0, 20.0);
+  r.positive("backoff_speed", &c.backoff_speed, 3.0);
+  r.string("heights_dir", &c.heights_dir);
   YamlReader g = r.sub("grid");
   g.positive("resolution", &c.resolution, 10.0);
   g.positive("size_x", &c.size_x, 1e5);

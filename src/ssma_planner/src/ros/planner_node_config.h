@@ -27,10 +27,19 @@ struct PlannerNodeConfig {
   double goal_tolerance = 1.5;     //!< m: the goal is reached
   double replan_period = 1.0;      //!< s between global replans
   double blocked_lookahead = 8.0;  //!< m of the path checked every cycle; blocked there: replan now
+  double max_path_deviation = 1.0;  //!< m from the path's nearest point: a new path from here
   double costmap_timeout = 10.0;   //!< s without a costmap (costs: costmap): stale, the vehicle stops
   double goal_timeout = 300.0;     //!< s on one goal before it is aborted
   double unreachable_timeout = 10.0;  //!< s without a global plan before the goal is aborted
   bool publish_passes = true;      //!< planner/tilt_paths/* (one Path per pass)
+  /// After a stop at a slope beyond the vehicle, or when no forward path leaves the pose, the
+  /// vehicle backs off straight this far (m) at backoff_speed (m/s) before it replans.
+  double backoff_distance = 2.0;
+  /// A simulator ground-truth folder (its terrain.yaml and terrain_height.png) whose ground
+  /// heights the planner knows in advance: the oracle's; "" none (slopes are found by the
+  /// pitch while driving). Read once it exists (the simulator writes it as it starts).
+  std::string heights_dir;
+  double backoff_speed = 0.5;
   // The planner's lattice: cells centred on multiples of resolution from the centre (the
   // simulator's ground truth and map_node's grid anchor), covering size_x x size_y m.
   double resolution = 0.25;

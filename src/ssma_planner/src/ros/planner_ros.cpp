@@ -6,6 +6,10 @@
 #include <tf2/LinearMath/Matrix3x3.h>
 #include <tf2/LinearMath/Quaternion.h>
 #include <tf2/LinearMath/Transform.h>
+#include <yaml-cpp/yaml.h>
+
+#include <filesystem>
+#include <opencv2/imgcodecs.hpp>
 
 #include <chrono>
 #include <cmath>
@@ -214,6 +218,10 @@ std::string PlannerNode::setGoal(const geometry_msgs::PoseStamped& in, bool from
   last_plan_ok_ = now;
   recovery_.reset();
   tilt_.reset();
+  backoff_.active = false;
+  map_.clearMarks();  // steep ground marked on the way to the last goal: learnt afresh
+  pitch_filtered_ = std::numeric_limits<double>::quiet_NaN();
+  map_dirty_ = true;
   ++counts_["goals_accepted"];
   ROS_INFO("planner: goal (%.2f, %.2f) accepted", goal_->x, goal_->y);
   return "";
@@ -273,7 +281,8 @@ void PlannerNode::onOdom(const nav_msgs::Odometry::ConstPtr& msg) {
 void PlannerNode::hold(const ros::Time& t, const std::string& why) {
   publishCommand(t, ssma_msgs::DriveCommand::SPEED, 0.0, 0.0, 0.0, 0);
   last_command_speed_ = 0.0;
-  if (why != reason_) ROS_INFO("planner: holding: %s", why.c_str());
+  if (why != hold_reason_) ROS_INFO("planner: holding: %s", why.c_str());
+  hold_reason_ = why;
   state_ = "hold";
   reason_ = why;
 }
@@ -305,8 +314,11 @@ void PlannerNode::tick(const ros::Time& t, const nav_msgs::Odometry* odom) {
   double roll, pitch, yaw;
   tf2::Matrix3x3(pose.getRotation()).getRPY(roll, pitch, yaw);
   const Pose2 pose2{pose.getOrigin().x(), pose.getOrigin().y(), yaw};
-  // REP 103: pitch about y (left) is positive nose down; uphill is nose up.
-  drive(t, pose2, odom->twist.twist.linear.x, -pitch);
+  // REP 103: pitch about y (left) is positive nose down; uphill is nose up. Low-passed (0.5 s):
+  // a bump's pitch is not a slope.
+  const double alpha = std::min(1.0, ticks_.period() / kPitchTimeConstant);
+  pitch_filtered_ = std::isfinite(pitch_filtered_) ? pitch_filtered_ + alpha * (-pitch - pitch_filtered_) : -pitch;
+  drive(t, pose2, odom->twist.twist.linear.x, pitch_filtered_);
 }
 
 void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, double uphill_pitch) {
@@ -318,6 +330,7 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
     return;
   }
   if (!have_obstacles_) return hold(t, "waiting for the obstacle cells (ground_truth/terrain)");
+  if (!loadHeights()) return hold(t, "waiting for the ground heights of " + params_.node.heights_dir);
   if (c.costs == CostSource::kCostmap) {
     if (!have_costmap_) return hold(t, "waiting for the first mobility/costmap");
     const double age = (ros::Time::now() - last_costmap_).toSec();
@@ -364,22 +377,46 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
     map_.rebuild();
     map_dirty_ = false;
   }
+  if (backoff_.active) {
+    const double moved = std::hypot(pose.x - backoff_.x, pose.y - backoff_.y);
+    if (moved < c.backoff_distance && (t - backoff_.since).toSec() < 4.0 * c.backoff_distance / c.backoff_speed) {
+      publishCommand(t, ssma_msgs::DriveCommand::SPEED, -c.backoff_speed, 0.0, 0.0, -1);
+      last_command_speed_ = -c.backoff_speed;
+      state_ = "backoff";
+      return;
+    }
+    backoff_.active = false;
+    last_plan_ = ros::Time();  // replan now
+  }
   // Replan every replan_period, and at once when the path ahead is blocked.
-  bool need = path_.empty() || last_plan_.isZero() || (t - last_plan_).toSec() >= c.replan_period;
+  // Without a path, a failed plan is retried every half replan period, not every tick.
+  const double since = last_plan_.isZero() ? 1e9 : (t - last_plan_).toSec();
+  bool need = since >= c.replan_period || (path_.empty() && since >= 0.5 * c.replan_period);
   if (!path_.empty()) {
     path_index_ = nearestOnPath(path_, pose.x, pose.y, path_index_ > 20 ? path_index_ - 20 : 0);
     if (global_.firstBlocked(map_, path_, path_index_, c.blocked_lookahead) != GlobalPlanner::npos) {
       ++counts_["path_blocked"];
       need = true;
       path_.clear();
+    } else if (std::hypot(path_[path_index_].x - pose.x, path_[path_index_].y - pose.y) > c.max_path_deviation) {
+      // Off the path (a recovery, a back-off, a band that could not follow it): a path from
+      // here, or the band would orbit a point inside its turning circle.
+      ++counts_["path_deviations"];
+      need = true;
+      path_.clear();
     }
   }
-  if (need && !replan(t, pose) && path_.empty()) {
+  if (need && !replan(t, pose) && path_.empty() && c.backoff_distance > 0 &&
+      plan_failure_.find("every way") != std::string::npos) {
+    startBackoff(t, pose, "no forward path from here");
+    return;
+  }
+  if (path_.empty()) {
     if ((t - last_plan_ok_).toSec() > c.unreachable_timeout) {
-      endGoal(false, "aborted: unreachable for " + fmt("%.0f s", c.unreachable_timeout) + ": " + reason_);
+      endGoal(false, "aborted: unreachable for " + fmt("%.0f s", c.unreachable_timeout) + ": " + plan_failure_);
       return hold(t, "goal unreachable");
     }
-    return hold(t, "no plan: " + reason_);
+    return hold(t, "no plan: " + plan_failure_);
   }
   // The tilt passes.
   double remaining = 0.0;
@@ -400,17 +437,23 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
   for (size_t k = 0; k < pass_pubs_.size() && k < tp.passes.size(); ++k)
     if (pass_pubs_[k].getNumSubscribers() > 0) publishPath(pass_pubs_[k], tp.passes[k].band.band.poses, t);
   if (tp.stop) {
-    ++counts_["stops_" + std::string(tp.passes[tp.chosen].band.torque_limited || tp.passes[tp.chosen].band.traction_limited ? "slope" : "collision")];
-    if (tp.passes[tp.chosen].band.modelLimited()) {
-      // Ground too steep ahead: it is an obstacle from now on; plan round it.
-      const Band& b = tp.passes[tp.chosen].band.band;
-      double along = 0.0;
-      for (size_t i = 1; i < b.poses.size() && along < 1.5; ++i) {
-        along += std::hypot(b.poses[i].x - b.poses[i - 1].x, b.poses[i].y - b.poses[i - 1].y);
-        if (along > 0.5) map_.markObstacle(b.poses[i].x, b.poses[i].y);
-      }
+    ++counts_[tp.passes[tp.chosen].band.collides ? "stops_collision" : "stops_slope"];
+    if (!tp.passes[tp.chosen].band.collides) {
+      // The slope ahead is beyond the vehicle: 2.5 m x 4 m of ground ahead, past the footprint,
+      // is lethal until the next goal; plan round it.
+      const double c0 = std::cos(pose.yaw), s0 = std::sin(pose.yaw);
+      const double from = 0.5 * params_.planner.vehicle.length + params_.planner.global.clearance;
+      const double r = map_.geometry().resolution;
+      for (double a = from; a <= from + 2.5; a += 0.5 * r)
+        for (double l = -2.0; l <= 2.0; l += 0.5 * r) map_.markSteep(pose.x + a * c0 - l * s0, pose.y + a * s0 + l * c0);
       map_.rebuild();
       path_.clear();
+      last_plan_ = ros::Time();
+      if (c.backoff_distance > 0) {
+        hold(t, tp.reason);
+        startBackoff(t, pose, "a slope beyond the vehicle ahead");
+        return;
+      }
     }
     tilt_.reset();
     return hold(t, tp.reason);
@@ -419,6 +462,50 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
   last_command_speed_ = tp.speed;
   state_ = "drive";
   reason_ = tp.reason;
+}
+
+bool PlannerNode::loadHeights() {
+  const std::string& dir = params_.node.heights_dir;
+  if (dir.empty() || heights_loaded_) return true;
+  const ros::WallTime now = ros::WallTime::now();
+  if ((now - heights_tried_).toSec() < 1.0) return false;
+  heights_tried_ = now;
+  const std::string meta_path = dir + "/terrain.yaml";
+  if (!std::filesystem::exists(meta_path)) return false;
+  try {
+    const YAML::Node meta = YAML::LoadFile(meta_path);
+    const cv::Mat image = cv::imread(dir + "/" + meta["height_image"].as<std::string>(), cv::IMREAD_UNCHANGED);
+    GridGeometry w;
+    w.resolution = meta["resolution"].as<double>();
+    w.width = meta["width"].as<int>();
+    w.height = meta["height"].as<int>();
+    w.origin_x = meta["origin_x"].as<double>() - 0.5 * w.resolution;  // terrain.yaml: cell centres
+    w.origin_y = meta["origin_y"].as<double>() - 0.5 * w.resolution;
+    if (image.empty() || image.type() != CV_16UC1 || image.cols != w.width || image.rows != w.height)
+      throw std::runtime_error("height image missing or not " + std::to_string(w.width) + "x" +
+                               std::to_string(w.height) + " 16-bit");
+    const double scale = meta["height_scale"].as<double>(), offset = meta["height_offset"].as<double>();
+    std::vector<float> h(w.size());
+    for (int r = 0; r < w.height; ++r)  // image row 0 is the largest y
+      for (int c = 0; c < w.width; ++c)
+        h[static_cast<size_t>(r) * w.width + c] =
+            static_cast<float>(image.at<uint16_t>(w.height - 1 - r, c) * scale + offset);
+    map_.pasteHeights(w, h);
+    map_dirty_ = true;
+    heights_loaded_ = true;
+    ROS_INFO("planner: ground heights from %s", dir.c_str());
+  } catch (const std::exception& e) {
+    ++counts_["bad_heights"];
+    ROS_ERROR_THROTTLE(10, "planner: heights_dir %s: %s", dir.c_str(), e.what());
+  }
+  return heights_loaded_;
+}
+
+void PlannerNode::startBackoff(const ros::Time& t, const Pose2& pose, const char* why) {
+  backoff_ = {true, pose.x, pose.y, t};
+  ++counts_["backoffs"];
+  ROS_INFO("planner: backing off %.1f m: %s", params_.node.backoff_distance, why);
+  tilt_.reset();
 }
 
 bool PlannerNode::replan(const ros::Time& t, const Pose2& pose) {
@@ -430,7 +517,7 @@ bool PlannerNode::replan(const ros::Time& t, const Pose2& pose) {
   ++counts_["replans"];
   if (!plan.ok) {
     ++counts_["plan_failures"];
-    reason_ = plan.reason;
+    plan_failure_ = plan.reason;
     return false;
   }
   last_plan_ok_ = t;
@@ -499,6 +586,7 @@ void PlannerNode::publishDiagnostics(const ros::Time& t) {
   kv("slope_ahead_deg", fmt("%.1f", slope_ahead_deg_));
   kv("obstacle_cells", std::to_string(map_.obstacleCells()));
   kv("steep_cells", std::to_string(map_.steepCells()));
+  kv("marked_steep_cells", std::to_string(map_.markedCells()));
   kv("global_ms_last", fmt("%.1f", global_ms_last_));
   kv("global_ms_max", fmt("%.1f", global_ms_max_));
   kv("tilt_ms_mean", fmt("%.1f", tilt_cycles_ ? tilt_ms_sum_ / tilt_cycles_ : 0.0));
@@ -506,7 +594,7 @@ void PlannerNode::publishDiagnostics(const ros::Time& t) {
   kv("stuck_events", std::to_string(recovery_.stuckEvents()));
   kv("recoveries", std::to_string(recovery_.recoveries()));
   for (const char* k : {"goals_accepted", "goals_refused", "goals_reached", "goals_aborted", "replans", "plan_failures",
-                        "paths_replaced", "path_blocked", "stops_slope", "stops_collision", "stale_costmap_ticks",
+                        "paths_replaced", "path_blocked", "path_deviations", "backoffs", "stops_slope", "stops_collision", "stale_costmap_ticks",
                         "pose_lost", "dropped_nan_odometry", "dropped_bad_costmap", "dropped_costmap_frame",
                         "dropped_bad_terrain_grid", "time_jumped_back"})
     kv(k, std::to_string(counts_[k]));

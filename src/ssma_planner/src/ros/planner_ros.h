@@ -125,9 +125,23 @@ class PlannerNode {
   size_t path_index_ = 0;
   ros::Time last_plan_, last_plan_ok_, last_costmap_;
   bool have_costmap_ = false;
+  struct Backoff {
+    bool active = false;
+    double x = 0, y = 0;
+    ros::Time since;
+  } backoff_;
+  void startBackoff(const ros::Time& t, const Pose2& pose, const char* why);
+  /// Loads heights_dir's heights when they are there; true once loaded (or none wanted).
+  bool loadHeights();
+  bool heights_loaded_ = false;
+  ros::WallTime heights_tried_;
   double last_command_speed_ = 0.0;
   std::string state_ = "idle";  //!< what the last tick did
   std::string reason_;           //!< why it holds, or what limits the plan
+  std::string hold_reason_;      //!< the last hold's reason (logged when it changes)
+  std::string plan_failure_;     //!< why the last global plan failed
+  static constexpr double kPitchTimeConstant = 0.5;  //!< s, low-pass of the pitch
+  double pitch_filtered_ = std::numeric_limits<double>::quiet_NaN();
   double max_tilt_deg_ = std::numeric_limits<double>::quiet_NaN();
   double slope_ahead_deg_ = 0.0;
   ros::Time last_diagnostics_;

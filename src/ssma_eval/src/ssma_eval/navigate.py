@@ -1,0 +1,377 @@
+"""One arm of the navigation experiment on one world: goals reached, No-Go events per km.
+
+``ssma navigate --seed 31 --arm unaware --out DIR`` runs launch/navigate.launch on a ROS master
+of its own (a world of config/world.yaml with ``--steep-mounds`` mounds the motor cannot
+climb), draws the start-goal pairs from the world's ground truth (ssma_eval.navigate_pairs:
+the same pairs for every arm), and for each pair puts the vehicle at the start facing the
+goal (/sim/reset_vehicle), clears the mobility map (aware arm: nothing known in advance),
+sends the goal on the move_base action and waits for its result. The planner frees a stuck
+vehicle as the collection driver does and aborts a goal it gave up on, could not plan to for
+10 s or did not reach in ``--goal-timeout`` s: the same rule for every arm. Then it reads the
+simulator's own bag: per goal the distance driven and the No-Go episodes by cause
+(ssma_eval.stuck: the labeler's rule, as ``ssma summary`` counts them). Writes DIR/navigate.json.
+
+Arms: ``aware`` (costs from the online combined model: ssl_node + map_node on the camera and
+proprioception; needs --lstm, --extractor, --head), ``unaware`` (the same planner, mobility
+costs off: the paper's navigation), ``oracle`` (the simulator's ground-truth classes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import pathlib
+import shutil
+import sys
+import threading
+import time
+
+import yaml
+
+from ssma_eval.launch_runner import LaunchRunner
+from ssma_eval.navigate_pairs import Pair, PairConfig, make_pairs
+from ssma_eval.paths import repo_root
+from ssma_eval.run_env import free_port, ros_environment
+
+ARMS = {"aware": "costmap", "unaware": "none", "oracle": "ground_truth"}
+
+
+@dataclasses.dataclass(frozen=True)
+class NavigateConfig:
+    seed: int = 31  #: world seed
+    arm: str = "unaware"
+    pairs: PairConfig = PairConfig()
+    steep_mounds: int = 4  #: mounds the motor cannot climb (config/world.yaml has none)
+    goal_timeout: float = 150.0  #: s of sim time on one goal before the planner aborts it
+    real_time_factor: float = 0.0  #: 0: as fast as it runs (lockstep: the sim waits for the planner)
+    lockstep: float = 0.1  #: s, the planner's 10 Hz
+    settle: float = 1.0  #: s of sim time after a reset before the goal is sent
+    startup_timeout: float = 180.0  #: s of wall time for roslaunch and the world
+    lstm: str = ""
+    extractor: str = ""
+    head: str = ""
+
+
+def world_config(root: pathlib.Path, out: pathlib.Path, steep_mounds: int) -> pathlib.Path:
+    """config/world.yaml with the experiment's steep mounds, written into ``out``."""
+    world = yaml.safe_load((root / "config" / "world.yaml").read_text())
+    world["steep_mounds"] = int(steep_mounds)
+    path = out / "world.yaml"
+    path.write_text("# config/world.yaml with the navigation experiment's steep mounds\n" + yaml.safe_dump(world))
+    return path
+
+
+def launch_command(root: pathlib.Path, port: int, out: pathlib.Path, config: NavigateConfig) -> list[str]:
+    cmd = [
+        "roslaunch",
+        "-p",
+        str(port),
+        str(root / "launch" / "navigate.launch"),
+        f"seed:={config.seed}",
+        f"costs:={ARMS[config.arm]}",
+        f"camera:={'true' if config.arm == 'aware' else 'false'}",
+        f"world_config:={out / 'world.yaml'}",
+        f"real_time_factor:={config.real_time_factor}",
+        f"lockstep:={config.lockstep}",
+        f"bag:={out / 'navigate.bag'}",
+        f"ground_truth_dir:={out / 'ground_truth'}",
+        f"stats_file:={out / 'sim_stats.json'}",
+        f"goal_timeout:={config.goal_timeout}",
+    ]
+    if config.arm == "oracle":  # the upper bound knows the ground's heights too
+        cmd.append(f"heights_dir:={out / 'ground_truth'}")
+    if config.arm == "aware":
+        cmd += [f"lstm:={config.lstm}", f"extractor:={config.extractor}", f"head:={config.head}"]
+    return cmd
+
+
+class Driver:
+    """The experiment's rospy side: resets, goals, their results."""
+
+    def __init__(self, env: dict[str, str], aware: bool):
+        import rosgraph
+
+        for key in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOSTNAME"):
+            os.environ[key] = env[key]
+        self._master = rosgraph.Master("/ssma_navigate", master_uri=env["ROS_MASTER_URI"])
+        self._aware = aware
+        self._lock = threading.Lock()
+        self._sim_time = 0.0
+
+    def wait_master(self, deadline: float) -> None:
+        while time.monotonic() < deadline:
+            try:
+                self._master.getPid()
+                return
+            except OSError:
+                time.sleep(0.2)
+        raise RuntimeError("the run's ROS master did not start")
+
+    def start(self, deadline: float) -> None:
+        import actionlib
+        import rospy
+        from move_base_msgs.msg import MoveBaseAction
+        from rosgraph_msgs.msg import Clock
+
+        from nav_msgs.msg import Path
+
+        rospy.init_node("ssma_navigate", disable_signals=True, disable_rosout=True)
+        rospy.Subscriber("/clock", Clock, self._on_clock, queue_size=1)
+        self._plans: list[list[tuple[float, float]]] = []
+        rospy.Subscriber("/planner/global_plan", Path, self._on_plan, queue_size=10)
+        self.client = actionlib.SimpleActionClient("move_base", MoveBaseAction)
+        while time.monotonic() < deadline:
+            if self.client.wait_for_server(rospy.Duration(0.5)):
+                break
+        else:
+            raise RuntimeError("no move_base action server (planner_node)")
+        from ssma_msgs.srv import ResetVehicle
+
+        rospy.wait_for_service("/sim/reset_vehicle", timeout=max(1.0, deadline - time.monotonic()))
+        self._reset = rospy.ServiceProxy("/sim/reset_vehicle", ResetVehicle)
+        if self._aware:
+            from std_srvs.srv import Trigger
+
+            rospy.wait_for_service("/map/clear_map", timeout=max(1.0, deadline - time.monotonic()))
+            self._clear = rospy.ServiceProxy("/map/clear_map", Trigger)
+
+    def _on_plan(self, msg) -> None:
+        with self._lock:
+            self._plans.append([(round(p.pose.position.x, 2), round(p.pose.position.y, 2)) for p in msg.poses[::4]])
+
+    def _on_clock(self, msg) -> None:
+        with self._lock:
+            self._sim_time = msg.clock.to_sec()
+
+    def sim_time(self) -> float:
+        with self._lock:
+            return self._sim_time
+
+    def sleep_sim(self, seconds: float, wall_limit: float = 60.0) -> None:
+        end, deadline = self.sim_time() + seconds, time.monotonic() + wall_limit
+        while self.sim_time() < end and time.monotonic() < deadline:
+            time.sleep(0.02)
+
+    def reset(self, pair: Pair) -> str:
+        import rospy
+
+        response = self._reset(random=False, x=pair.start_x, y=pair.start_y, yaw=pair.start_yaw, stamp=rospy.Time())
+        if not response.success:
+            return response.message or "reset failed"
+        if self._aware:
+            self._clear()
+        return ""
+
+    def drive(self, pair: Pair, wall_timeout: float) -> dict:
+        """Sends the goal; its result, and the sim times it was sent and ended."""
+        import rospy
+        from move_base_msgs.msg import MoveBaseGoal
+
+        g = MoveBaseGoal()
+        g.target_pose.header.frame_id = "map"
+        g.target_pose.pose.position.x = pair.goal_x
+        g.target_pose.pose.position.y = pair.goal_y
+        g.target_pose.pose.orientation.w = 1.0
+        t0 = self.sim_time()
+        with self._lock:
+            self._plans = []
+        self.client.send_goal(g)
+        finished = False
+        deadline = time.monotonic() + wall_timeout
+        while time.monotonic() < deadline:
+            if self.client.wait_for_result(rospy.Duration(0.2)):
+                finished = True
+                break
+        if not finished:
+            self.client.cancel_goal()
+        from actionlib_msgs.msg import GoalStatus
+
+        state = self.client.get_state()
+        names = {GoalStatus.SUCCEEDED: "reached", GoalStatus.ABORTED: "aborted", GoalStatus.PREEMPTED: "preempted"}
+        with self._lock:
+            plans = list(self._plans)
+        return {
+            "plans": len(plans),
+            "first_plan": plans[0] if plans else [],
+            "last_plan": plans[-1] if plans else [],
+            "result": names.get(state, "no result") if finished else "wall timeout",
+            "text": self.client.get_goal_status_text(),
+            "t_start": round(t0, 3),
+            "t_end": round(self.sim_time(), 3),
+        }
+
+    def stop(self) -> None:
+        import rospy
+
+        rospy.signal_shutdown("navigate finished")
+
+
+def analyse(bag: pathlib.Path, vehicle_yaml: pathlib.Path, goals: list[dict]) -> dict:
+    """Per goal the distance driven and the No-Go episodes by cause; the arm's figures."""
+    import numpy as np
+
+    from ssma_eval.bag_summary import SummaryConfig, distance_driven, read_bag, read_motor_max_torque
+    from ssma_eval.stuck import StateSamples, count_by_cause, detect_stuck
+
+    cfg = SummaryConfig()
+    contents = read_bag(bag, cfg)
+    torque = read_motor_max_torque(vehicle_yaml)
+    s = contents.state
+    for g in goals:
+        a, b = g["t_start"], g["t_end"]
+        om = (contents.odom_t >= a) & (contents.odom_t <= b)
+        g["path_m"] = round(distance_driven(contents.odom_t[om], contents.odom_xy[om], cfg.teleport_speed), 2)
+        sm = (s.t >= a) & (s.t <= b)
+        window = StateSamples.from_arrays(s.t[sm], s.accelerator[sm], s.speed[sm], s.motor_torque[sm], s.wheel_slip[sm])
+        counts = count_by_cause(detect_stuck(window, torque, cfg.stuck))
+        g["nogo"] = {"traction": counts["traction"], "torque": counts["torque"]}
+        g["time_s"] = round(b - a, 2)
+    n = len(goals)
+    reached = [g for g in goals if g["result"] == "reached"]
+    km = sum(g["path_m"] for g in goals) / 1000.0
+    traction = sum(g["nogo"]["traction"] for g in goals)
+    torque_events = sum(g["nogo"]["torque"] for g in goals)
+    mean = lambda v: round(float(np.mean(v)), 2) if v else None  # noqa: E731
+    return {
+        "goals": n,
+        "goals_reached": len(reached),
+        "goals_reached_pct": round(100.0 * len(reached) / n, 1) if n else None,
+        "nogo_events": {"traction": traction, "torque": torque_events},
+        "nogo_per_km": round((traction + torque_events) / km, 2) if km > 0 else None,
+        "nogo_per_km_by_cause": {
+            "traction": round(traction / km, 2) if km > 0 else None,
+            "torque": round(torque_events / km, 2) if km > 0 else None,
+        },
+        "km": round(km, 3),
+        "time_s": mean([g["time_s"] for g in reached]),
+        "path_m": mean([g["path_m"] for g in reached]),
+    }
+
+
+def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> tuple[int, dict]:
+    """One arm on one world into ``out``; exit status and the record."""
+    from ssma_learning.bev_labels import GroundTruthMap, TerrainHeights
+
+    root = repo_root()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "logs").mkdir(exist_ok=True)
+    world_config(root, out, config.steep_mounds)
+    port = free_port()
+    env = ros_environment(port, out)
+    per_goal = config.goal_timeout / max(config.real_time_factor or 1.0, 0.25) + 120.0
+    timeout = config.startup_timeout + config.pairs.pairs * per_goal * 2
+    runner = LaunchRunner(launch_command(root, port, out, config), env, out / "roslaunch.log", timeout, 30.0)
+    say = (lambda *a, **k: None) if quiet else print
+    say(f"ssma navigate: arm {config.arm}, world {config.seed}, roslaunch on port {port} -> {out}", flush=True)
+    started = time.monotonic()
+    runner.start()
+    driver = Driver(env, config.arm == "aware")
+    goals: list[dict] = []
+    error = None
+    try:
+        deadline = time.monotonic() + config.startup_timeout
+        driver.wait_master(deadline)
+        driver.start(deadline)
+        gt_dir = out / "ground_truth"
+        while not (gt_dir / "terrain.yaml").is_file() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        gt = GroundTruthMap.load(gt_dir)
+        heights = TerrainHeights.load(gt_dir)
+        pairs = make_pairs(gt.classes, None if heights is None else heights.heights, (gt.origin_x, gt.origin_y),
+                           gt.resolution, config.pairs)
+        if len(pairs) < config.pairs.pairs:
+            raise RuntimeError(f"only {len(pairs)} of {config.pairs.pairs} start-goal pairs in world {config.seed}")
+        for i, pair in enumerate(pairs):
+            why = driver.reset(pair)
+            if why:
+                raise RuntimeError(f"pair {i}: reset failed: {why}")
+            driver.sleep_sim(config.settle)
+            g = {"pair": i, **dataclasses.asdict(pair), **driver.drive(pair, per_goal)}
+            goals.append(g)
+            say(f"ssma navigate: [{config.arm} {config.seed}] pair {i}: {g['result']} after "
+                f"{g['t_end'] - g['t_start']:.0f} s ({g['text']})", flush=True)
+    except Exception as err:  # the record says what went wrong; the run is stopped below
+        error = f"{type(err).__name__}: {err}"
+        print(f"ssma navigate: {error}", file=sys.stderr)
+    finally:
+        try:
+            driver.stop()
+        except Exception:
+            pass
+        runner.stop()
+        runner.result()
+    record = {
+        "arm": config.arm,
+        "costs": ARMS[config.arm],
+        "obstacles": "ground_truth",
+        "heights": "ground_truth" if config.arm == "oracle" else "pitch while driving",
+        "world_seed": config.seed,
+        "steep_mounds": config.steep_mounds,
+        "goal_timeout_s": config.goal_timeout,
+        "wall_s": round(time.monotonic() - started, 1),
+        "error": error,
+        "goals": goals,
+    }
+    if goals and (out / "navigate.bag").is_file():
+        try:
+            record["figures"] = analyse(out / "navigate.bag", root / "config" / "vehicle.yaml", goals)
+        except Exception as err:
+            record["error"] = record["error"] or f"analysis: {err}"
+    tmp = out / "navigate.json.tmp"
+    tmp.write_text(json.dumps(record, indent=2) + "\n")
+    os.replace(tmp, out / "navigate.json")
+    return (0 if error is None and "figures" in record else 1), record
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    d = NavigateConfig()
+    parser.add_argument("--seed", type=int, default=d.seed, help=f"world seed (default {d.seed})")
+    parser.add_argument("--arm", choices=sorted(ARMS), default=d.arm, help=f"(default {d.arm})")
+    parser.add_argument("--pairs", type=int, default=d.pairs.pairs, help=f"start-goal pairs (default {d.pairs.pairs})")
+    parser.add_argument("--pair-seed", type=int, default=d.pairs.seed, help="seed of the pairs' draw (default 0)")
+    parser.add_argument("--steep-mounds", type=int, default=d.steep_mounds, help=f"(default {d.steep_mounds})")
+    parser.add_argument("--goal-timeout", type=float, default=d.goal_timeout, help="s of sim time a goal")
+    parser.add_argument("--real-time-factor", type=float, default=d.real_time_factor, help="0: as fast as it runs")
+    parser.add_argument("--lstm", default="", help="aware arm: ssma train-lstm checkpoint.pt")
+    parser.add_argument("--extractor", default="", help="aware arm: ssma train-cnn checkpoint.pt")
+    parser.add_argument("--head", default="", help="aware arm: ssma train-ssl checkpoint.pt (copied into --out)")
+    parser.add_argument("--out", required=True, help="folder for navigate.json, the bag and the logs")
+    parser.add_argument("--quiet", action="store_true")
+
+
+def main_config(args: argparse.Namespace) -> NavigateConfig:
+    if args.pairs < 1:
+        raise SystemExit("ssma navigate: --pairs must be at least 1")
+    if args.arm == "aware":
+        for flag in ("lstm", "extractor", "head"):
+            if not getattr(args, flag) or not pathlib.Path(getattr(args, flag)).is_file():
+                raise SystemExit(f"ssma navigate: --arm aware needs --{flag} (a checkpoint file)")
+    head = ""
+    if args.arm == "aware":
+        out = pathlib.Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        head = str(out / "ssl_head.pt")
+        shutil.copyfile(args.head, head)  # ssl_node resumes from it and may save over it
+    return NavigateConfig(
+        seed=args.seed,
+        arm=args.arm,
+        pairs=dataclasses.replace(PairConfig(), pairs=args.pairs, seed=args.pair_seed),
+        steep_mounds=args.steep_mounds,
+        goal_timeout=args.goal_timeout,
+        real_time_factor=args.real_time_factor,
+        lstm=str(pathlib.Path(args.lstm).resolve()) if args.lstm else "",
+        extractor=str(pathlib.Path(args.extractor).resolve()) if args.extractor else "",
+        head=head,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    code, record = run_arm(main_config(args), pathlib.Path(args.out), args.quiet)
+    f = record.get("figures") or {}
+    print(f"ssma navigate: {args.arm}: {f.get('goals_reached', 0)}/{f.get('goals', 0)} goals, "
+          f"{f.get('nogo_per_km')} No-Go/km {f.get('nogo_events')}, time {f.get('time_s')} s, path {f.get('path_m')} m")
+    return code
+
