@@ -10,7 +10,6 @@ import actionlib
 import rospy
 import rostest
 from actionlib_msgs.msg import GoalStatus
-from geometry_msgs.msg import PoseStamped
 from move_base_msgs.msg import MoveBaseAction, MoveBaseGoal
 from nav_msgs.msg import Odometry, Path
 
@@ -68,8 +67,13 @@ class PlannerFlatTest(unittest.TestCase):
         self.assertEqual(self.client.get_state(), GoalStatus.SUCCEEDED, self.client.get_goal_status_text())
         x1, y1 = self.position()
         took = rospy.Time.now().to_sec() - t0
-        rospy.loginfo("planner_flat: reached (%.1f, %.1f) %.2f m from the goal in %.1f sim-s", x1, y1,
-                      math.hypot(gx - x1, gy - y1), took)
+        rospy.loginfo(
+            "planner_flat: reached (%.1f, %.1f) %.2f m from the goal in %.1f sim-s",
+            x1,
+            y1,
+            math.hypot(gx - x1, gy - y1),
+            took,
+        )
         self.assertLess(math.hypot(gx - x1, gy - y1), 2.0)
         self.assertLess(took, 60.0, "30 m at 1.5 m/s should take about 20 s")
         self.assertTrue(self.plans, "no global plan published")

@@ -107,8 +107,9 @@ class PlannerForestTest(unittest.TestCase):
         with self.lock:
             driven = [(m.pose.pose.position.x, m.pose.pose.position.y) for m in self.odom[start:]]
         closest = min(self.clearance(x, y) for x, y in driven[::5])
-        rospy.loginfo("planner_forest: reached (%.1f, %.1f); base_link came within %.2f m of an obstacle cell",
-                      gx, gy, closest)
+        rospy.loginfo(
+            "planner_forest: reached (%.1f, %.1f); base_link came within %.2f m of an obstacle cell", gx, gy, closest
+        )
         self.assertGreater(closest, 0.385, "base_link within half the vehicle's width of a tree")
 
     def test_3_killed_planner_leaves_the_watchdog_to_brake(self):
@@ -140,8 +141,12 @@ class PlannerForestTest(unittest.TestCase):
             sim = dict(self.diags.get("ssma_sim: simulator", {}))
         self.assertTrue(after)
         self.assertLess(max(abs(v) for v in after), 0.05, "still moving after the kill")
-        rospy.loginfo("planner_forest: killed at %.1f s, at rest by %.1f s; sim diagnostics %s", t_kill,
-                      t_kill + WATCHDOG + 3.0, {k: sim.get(k) for k in ("driver_losses", "watchdog_braking")})
+        rospy.loginfo(
+            "planner_forest: killed at %.1f s, at rest by %.1f s; sim diagnostics %s",
+            t_kill,
+            t_kill + WATCHDOG + 3.0,
+            {k: sim.get(k) for k in ("driver_losses", "watchdog_braking")},
+        )
 
 
 if __name__ == "__main__":

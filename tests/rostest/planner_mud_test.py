@@ -75,14 +75,23 @@ class PlannerMudTest(unittest.TestCase):
             time.sleep(0.1)
         stop.set()
         self.assertTrue(reached, f"not at the goal: at ({p.x:.1f}, {p.y:.1f})")
-        inside = [m for m in odom if MUD[0] + 0.3 < m.pose.pose.position.x < MUD[1] - 0.3
-                  and MUD[2] + 0.3 < m.pose.pose.position.y < MUD[3] - 0.3]
+        inside = [
+            m
+            for m in odom
+            if MUD[0] + 0.3 < m.pose.pose.position.x < MUD[1] - 0.3
+            and MUD[2] + 0.3 < m.pose.pose.position.y < MUD[3] - 0.3
+        ]
         ys = [m.pose.pose.position.y for m in odom if MUD[0] <= m.pose.pose.position.x <= MUD[1]]
-        rospy.loginfo("planner_mud: %d odometry samples in the mud; |y| >= %.1f m beside it", len(inside),
-                      min(abs(y) for y in ys) if ys else float("nan"))
+        rospy.loginfo(
+            "planner_mud: %d odometry samples in the mud; |y| >= %.1f m beside it",
+            len(inside),
+            min(abs(y) for y in ys) if ys else float("nan"),
+        )
         self.assertEqual(len(inside), 0, "the vehicle drove into the mud it was shown")
-        length = sum(math.hypot(b.pose.pose.position.x - a.pose.pose.position.x,
-                                b.pose.pose.position.y - a.pose.pose.position.y) for a, b in zip(odom, odom[1:]))
+        length = sum(
+            math.hypot(b.pose.pose.position.x - a.pose.pose.position.x, b.pose.pose.position.y - a.pose.pose.position.y)
+            for a, b in zip(odom, odom[1:], strict=False)
+        )
         self.assertLess(length, 1.5 * 30.0, f"a {length:.0f} m detour")
 
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import os
 import pathlib
 import shutil
@@ -114,9 +113,8 @@ class Driver:
         import actionlib
         import rospy
         from move_base_msgs.msg import MoveBaseAction
-        from rosgraph_msgs.msg import Clock
-
         from nav_msgs.msg import Path
+        from rosgraph_msgs.msg import Clock
 
         rospy.init_node("ssma_navigate", disable_signals=True, disable_rosout=True)
         rospy.Subscriber("/clock", Clock, self._on_clock, queue_size=1)
@@ -280,8 +278,13 @@ def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> t
             time.sleep(0.2)
         gt = GroundTruthMap.load(gt_dir)
         heights = TerrainHeights.load(gt_dir)
-        pairs = make_pairs(gt.classes, None if heights is None else heights.heights, (gt.origin_x, gt.origin_y),
-                           gt.resolution, config.pairs)
+        pairs = make_pairs(
+            gt.classes,
+            None if heights is None else heights.heights,
+            (gt.origin_x, gt.origin_y),
+            gt.resolution,
+            config.pairs,
+        )
         if len(pairs) < config.pairs.pairs:
             raise RuntimeError(f"only {len(pairs)} of {config.pairs.pairs} start-goal pairs in world {config.seed}")
         for i, pair in enumerate(pairs):
@@ -291,8 +294,11 @@ def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> t
             driver.sleep_sim(config.settle)
             g = {"pair": i, **dataclasses.asdict(pair), **driver.drive(pair, per_goal)}
             goals.append(g)
-            say(f"ssma navigate: [{config.arm} {config.seed}] pair {i}: {g['result']} after "
-                f"{g['t_end'] - g['t_start']:.0f} s ({g['text']})", flush=True)
+            say(
+                f"ssma navigate: [{config.arm} {config.seed}] pair {i}: {g['result']} after "
+                f"{g['t_end'] - g['t_start']:.0f} s ({g['text']})",
+                flush=True,
+            )
     except Exception as err:  # the record says what went wrong; the run is stopped below
         error = f"{type(err).__name__}: {err}"
         print(f"ssma navigate: {error}", file=sys.stderr)
@@ -371,7 +377,8 @@ def main_config(args: argparse.Namespace) -> NavigateConfig:
 def run(args: argparse.Namespace) -> int:
     code, record = run_arm(main_config(args), pathlib.Path(args.out), args.quiet)
     f = record.get("figures") or {}
-    print(f"ssma navigate: {args.arm}: {f.get('goals_reached', 0)}/{f.get('goals', 0)} goals, "
-          f"{f.get('nogo_per_km')} No-Go/km {f.get('nogo_events')}, time {f.get('time_s')} s, path {f.get('path_m')} m")
+    print(
+        f"ssma navigate: {args.arm}: {f.get('goals_reached', 0)}/{f.get('goals', 0)} goals, "
+        f"{f.get('nogo_per_km')} No-Go/km {f.get('nogo_events')}, time {f.get('time_s')} s, path {f.get('path_m')} m"
+    )
     return code
-

@@ -53,9 +53,7 @@ class Pair:
         return math.hypot(self.goal_x - self.start_x, self.goal_y - self.start_y)
 
 
-def usable_cells(
-    classes: np.ndarray, heights: np.ndarray | None, resolution: float, config: PairConfig
-) -> np.ndarray:
+def usable_cells(classes: np.ndarray, heights: np.ndarray | None, resolution: float, config: PairConfig) -> np.ndarray:
     """Boolean (ny, nx): where a start or a goal may be."""
     ok = (classes == 1) | (classes == 2)
     free = (classes != OBSTACLE).astype(np.uint8)
