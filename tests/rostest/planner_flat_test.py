@@ -3,6 +3,7 @@
 (move_base action), and refuses bad goals with a reason while the vehicle stays still."""
 
 import math
+import subprocess
 import sys
 import unittest
 
@@ -28,6 +29,13 @@ class PlannerFlatTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         rospy.init_node("planner_flat_test")
+        # A second planner with a malformed parameter: it must stop at start-up, naming the key.
+        cls.bad = subprocess.Popen(
+            ["rosrun", "ssma_planner", "planner_node", "__name:=planner_bad", "_teb/max_speed:=fast"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         cls.odom = []
         cls.plans = []
         rospy.Subscriber("/ground_truth/odom", Odometry, lambda m: cls.odom.append(m), queue_size=1000)
@@ -81,6 +89,15 @@ class PlannerFlatTest(unittest.TestCase):
         rospy.sleep(3.0)
         x2, y2 = self.position()
         self.assertLess(math.hypot(x2 - x1, y2 - y1), 1.5)
+
+    def test_3_bad_parameter_stops_the_node(self):
+        try:
+            out, _ = self.bad.communicate(timeout=60.0)
+        except subprocess.TimeoutExpired:
+            self.bad.kill()
+            self.fail("planner_node ran on with a malformed parameter")
+        self.assertEqual(self.bad.returncode, 2, out)
+        self.assertIn("/planner_bad/teb/max_speed", out)
 
 
 if __name__ == "__main__":

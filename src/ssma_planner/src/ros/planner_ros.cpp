@@ -270,7 +270,7 @@ void PlannerNode::onOdom(const nav_msgs::Odometry::ConstPtr& msg) {
   if (!ticks_.due(msg->header.stamp.toSec(), &due)) {
     ++counts_["time_jumped_back"];
     ROS_WARN("planner: sim time jumped back: ticks start over");
-    ticks_ = ControlTicks(ticks_.period(), 0.02);
+    ticks_ = ControlTicks(ticks_.period(), ticks_.odomPeriod());
     ticks_.due(msg->header.stamp.toSec(), &due);
   }
   const bool ok = finite(msg->pose.pose) && std::isfinite(msg->twist.twist.linear.x);

@@ -62,6 +62,7 @@ class ControlTicks {
   /// The ticks a sample stamped `stamp` serves, in order; false when time went backwards.
   bool due(double stamp, std::vector<double>* ticks);
   double period() const { return period_; }
+  double odomPeriod() const { return odom_period_; }
 
  private:
   double period_, odom_period_;
