@@ -120,6 +120,11 @@ class Driver:
         rospy.Subscriber("/clock", Clock, self._on_clock, queue_size=1)
         self._plans: list[list[tuple[float, float]]] = []
         rospy.Subscriber("/planner/global_plan", Path, self._on_plan, queue_size=10)
+        self._costmap = None
+        if self._aware:
+            from nav_msgs.msg import OccupancyGrid
+
+            rospy.Subscriber("/mobility/costmap", OccupancyGrid, self._on_costmap, queue_size=1)
         self.client = actionlib.SimpleActionClient("move_base", MoveBaseAction)
         while time.monotonic() < deadline:
             if self.client.wait_for_server(rospy.Duration(0.5)):
@@ -139,6 +144,15 @@ class Driver:
     def _on_plan(self, msg) -> None:
         with self._lock:
             self._plans.append([(round(p.pose.position.x, 2), round(p.pose.position.y, 2)) for p in msg.poses[::4]])
+
+    def _on_costmap(self, msg) -> None:
+        with self._lock:
+            self._costmap = msg
+
+    def costmap(self):
+        """The last /mobility/costmap (aware arm), or None."""
+        with self._lock:
+            return self._costmap
 
     def _on_clock(self, msg) -> None:
         with self._lock:
@@ -205,6 +219,24 @@ class Driver:
         import rospy
 
         rospy.signal_shutdown("navigate finished")
+
+
+def save_costmap(msg, path: pathlib.Path) -> None:
+    """The aware arm's costmap at a goal's end (cost 0-100, -1 unexplored; row 0 at the smallest
+    y) with its origin and resolution, for looking at where the map stood when the goal ended."""
+    if msg is None:
+        return
+    import numpy as np
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    info = msg.info
+    np.savez_compressed(
+        path,
+        cost=np.array(msg.data, dtype=np.int8).reshape(info.height, info.width),
+        origin=np.array([info.origin.position.x, info.origin.position.y]),
+        resolution=np.array(info.resolution),
+        stamp=np.array(msg.header.stamp.to_sec()),
+    )
 
 
 def analyse(bag: pathlib.Path, vehicle_yaml: pathlib.Path, goals: list[dict]) -> dict:
@@ -294,6 +326,7 @@ def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> t
             driver.sleep_sim(config.settle)
             g = {"pair": i, **dataclasses.asdict(pair), **driver.drive(pair, per_goal)}
             goals.append(g)
+            save_costmap(driver.costmap(), out / "costmaps" / f"goal_{i:02d}.npz")
             say(
                 f"ssma navigate: [{config.arm} {config.seed}] pair {i}: {g['result']} after "
                 f"{g['t_end'] - g['t_start']:.0f} s ({g['text']})",
