@@ -25,6 +25,10 @@
   <arg name="extractor" default=""/>
   <arg name="head" default=""/>
   <arg name="required" default="true"/>
+  <!-- rviz snapshots (config/rviz/navigate.rviz) at these sim times into out_dir/snapshots -->
+  <arg name="snapshots" default="false"/>
+  <arg name="snapshot_times" default="[20.0]"/>
+  <arg name="out_dir" default="/tmp"/>
 
   <include file="$(dirname)/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
@@ -57,4 +61,10 @@
     <arg name="autosave_period" value="0.0"/>
     <arg name="map" value="true"/>
   </include>
+
+  <node if="$(arg snapshots)" pkg="ssma_eval" type="snapshot_node.py" name="snapshots" output="screen">
+    <rosparam param="times" subst_value="true">$(arg snapshot_times)</rosparam>
+    <param name="out_dir" value="$(arg out_dir)/snapshots"/>
+    <param name="rviz_config" value="$(dirname)/../config/rviz/navigate.rviz"/>
+  </node>
 </launch>

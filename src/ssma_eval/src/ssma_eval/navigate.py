@@ -52,6 +52,10 @@ class NavigateConfig:
     lstm: str = ""
     extractor: str = ""
     head: str = ""
+    #: s of sim time of an rviz snapshot (config/rviz/navigate.rviz) into out/snapshots; 0: none
+    snapshot_time: float = 0.0
+    #: the sim's real-time factor while rviz is up (it cannot keep up with an unthrottled sim)
+    snapshot_real_time_factor: float = 2.0
 
 
 def world_config(root: pathlib.Path, out: pathlib.Path, steep_mounds: int) -> pathlib.Path:
@@ -64,6 +68,9 @@ def world_config(root: pathlib.Path, out: pathlib.Path, steep_mounds: int) -> pa
 
 
 def launch_command(root: pathlib.Path, port: int, out: pathlib.Path, config: NavigateConfig) -> list[str]:
+    rtf = config.real_time_factor
+    if config.snapshot_time > 0 and (rtf <= 0 or rtf > config.snapshot_real_time_factor):
+        rtf = config.snapshot_real_time_factor
     cmd = [
         "roslaunch",
         "-p",
@@ -73,13 +80,15 @@ def launch_command(root: pathlib.Path, port: int, out: pathlib.Path, config: Nav
         f"costs:={ARMS[config.arm]}",
         f"camera:={'true' if config.arm == 'aware' else 'false'}",
         f"world_config:={out / 'world.yaml'}",
-        f"real_time_factor:={config.real_time_factor}",
+        f"real_time_factor:={rtf}",
         f"lockstep:={config.lockstep}",
         f"bag:={out / 'navigate.bag'}",
         f"ground_truth_dir:={out / 'ground_truth'}",
         f"stats_file:={out / 'sim_stats.json'}",
         f"goal_timeout:={config.goal_timeout}",
     ]
+    if config.snapshot_time > 0:
+        cmd += ["snapshots:=true", f"snapshot_times:=[{config.snapshot_time}]", f"out_dir:={out}"]
     if config.arm == "oracle":  # the upper bound knows the ground's heights too
         cmd.append(f"heights_dir:={out / 'ground_truth'}")
     if config.arm == "aware":
@@ -377,6 +386,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lstm", default="", help="aware arm: ssma train-lstm checkpoint.pt")
     parser.add_argument("--extractor", default="", help="aware arm: ssma train-cnn checkpoint.pt")
     parser.add_argument("--head", default="", help="aware arm: ssma train-ssl checkpoint.pt (copied into --out)")
+    parser.add_argument(
+        "--snapshot-time", type=float, default=0.0, help="s of sim time of an rviz snapshot into OUT/snapshots"
+    )
     parser.add_argument("--out", required=True, help="folder for navigate.json, the bag and the logs")
     parser.add_argument("--quiet", action="store_true")
 
@@ -404,6 +416,7 @@ def main_config(args: argparse.Namespace) -> NavigateConfig:
         lstm=str(pathlib.Path(args.lstm).resolve()) if args.lstm else "",
         extractor=str(pathlib.Path(args.extractor).resolve()) if args.extractor else "",
         head=head,
+        snapshot_time=max(0.0, args.snapshot_time),
     )
 
 
