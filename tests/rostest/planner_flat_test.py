@@ -73,22 +73,32 @@ class PlannerFlatTest(unittest.TestCase):
         self.client.send_goal(goal(gx, gy))
         self.assertTrue(self.client.wait_for_result(rospy.Duration(200.0)), "no result in 200 s")
         self.assertEqual(self.client.get_state(), GoalStatus.SUCCEEDED, self.client.get_goal_status_text())
-        x1, y1 = self.position()
         took = rospy.Time.now().to_sec() - t0
+        # The result can arrive before this node has the odometry of the tick that reached the
+        # goal: let it catch up (and the vehicle brake) before looking.
+        rospy.sleep(3.0)
+        x1, y1 = self.position()
+        closest = min(
+            math.hypot(gx - m.pose.pose.position.x, gy - m.pose.pose.position.y)
+            for m in list(self.odom)
+            if m.header.stamp.to_sec() >= t0
+        )
         rospy.loginfo(
-            "planner_flat: reached (%.1f, %.1f) %.2f m from the goal in %.1f sim-s",
-            x1,
-            y1,
+            "planner_flat: came within %.2f m of the goal, at rest %.2f m from it, in %.1f sim-s",
+            closest,
             math.hypot(gx - x1, gy - y1),
             took,
         )
-        self.assertLess(math.hypot(gx - x1, gy - y1), 2.0)
+        # Success is declared within the planner's goal_tolerance (1.5 m) at a control tick; the
+        # vehicle then brakes from cruise speed and may roll on by up to a metre.
+        self.assertLess(closest, 1.6)
+        self.assertLess(math.hypot(gx - x1, gy - y1), 3.0)
         self.assertLess(took, 60.0, "30 m at 1.5 m/s should take about 20 s")
         self.assertTrue(self.plans, "no global plan published")
-        # Stopped there: the vehicle holds after the goal.
-        rospy.sleep(3.0)
+        # It holds there.
+        rospy.sleep(2.0)
         x2, y2 = self.position()
-        self.assertLess(math.hypot(x2 - x1, y2 - y1), 1.5)
+        self.assertLess(math.hypot(x2 - x1, y2 - y1), 0.2)
 
     def test_3_bad_parameter_stops_the_node(self):
         try:
