@@ -11,18 +11,9 @@ import actionlib
 import rospy
 import rostest
 from actionlib_msgs.msg import GoalStatus
-from move_base_msgs.msg import MoveBaseAction, MoveBaseGoal
+from move_base_msgs.msg import MoveBaseAction
 from nav_msgs.msg import Odometry, Path
-
-
-def goal(x, y, frame="map"):
-    g = MoveBaseGoal()
-    g.target_pose.header.frame_id = frame
-    g.target_pose.header.stamp = rospy.Time.now()
-    g.target_pose.pose.position.x = x
-    g.target_pose.pose.position.y = y
-    g.target_pose.pose.orientation.w = 1.0
-    return g
+from planner_helpers import goal
 
 
 class PlannerFlatTest(unittest.TestCase):

@@ -3,35 +3,23 @@
 without touching a tree, and once SIGKILLed mid-drive the simulator's watchdog brakes."""
 
 import math
-import os
-import signal
 import sys
 import threading
 import time
 import unittest
-import xmlrpc.client
 
 import actionlib
 import numpy as np
-import rosgraph
 import rospy
 import rostest
 from actionlib_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray
-from move_base_msgs.msg import MoveBaseAction, MoveBaseGoal
+from fault_helpers import kill
+from move_base_msgs.msg import MoveBaseAction
 from nav_msgs.msg import OccupancyGrid, Odometry
+from planner_helpers import goal
 
 WATCHDOG = 0.5  # s of sim time, vehicle.yaml's command_timeout
-
-
-def goal(x, y):
-    g = MoveBaseGoal()
-    g.target_pose.header.frame_id = "map"
-    g.target_pose.header.stamp = rospy.Time.now()
-    g.target_pose.pose.position.x = x
-    g.target_pose.pose.position.y = y
-    g.target_pose.pose.orientation.w = 1.0
-    return g
 
 
 class PlannerForestTest(unittest.TestCase):
@@ -123,10 +111,7 @@ class PlannerForestTest(unittest.TestCase):
                 break
             self.assertLess(time.monotonic(), deadline, "the planner never got the vehicle moving")
             time.sleep(0.05)
-        uri = rosgraph.Master("/planner_forest_test").lookupNode("/planner")
-        code, _, pid = xmlrpc.client.ServerProxy(uri).getPid("/planner_forest_test")
-        self.assertEqual(code, 1)
-        os.kill(pid, signal.SIGKILL)
+        kill("/planner")
         with self.lock:
             t_kill = self.odom[-1].header.stamp.to_sec()
         while True:

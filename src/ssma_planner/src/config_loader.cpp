@@ -6,6 +6,18 @@ namespace ssma_planner {
 
 using ssma_config::YamlReader;
 
+namespace {
+/// The reader of another component's file loaded under `key` (vehicle.yaml, driver.yaml): the
+/// keys the planner does not read are that component's, so none is rejected.
+YamlReader sharedFile(YamlReader& r, const std::string& key) {
+  const YAML::Node node = r.child(key);
+  YamlReader s(node, r.name(key));
+  if (node && node.IsMap())
+    for (const auto& kv : node) s.allow(kv.first.as<std::string>());
+  return s;
+}
+}  // namespace
+
 std::array<GroundParams, 3> groundFromTerrainTypes(const YAML::Node& types, const std::array<GroundParams, 3>& fallback) {
   std::array<GroundParams, 3> out = fallback;
   if (!types || types.IsNull()) return out;
@@ -50,10 +62,7 @@ void loadPlannerConfig(const YAML::Node& root, PlannerConfig* config, RecoveryCo
   for (const auto& k : other_keys) r.allow(k);
 
   {  // vehicle/: config/vehicle.yaml (its other keys are the simulator's)
-    YamlReader v(r.child("vehicle"), "vehicle");
-    const YAML::Node node = root.IsMap() ? root["vehicle"] : YAML::Node();
-    if (node && node.IsMap())
-      for (const auto& kv : node) v.allow(kv.first.as<std::string>());
+    YamlReader v = sharedFile(r, "vehicle");
     VehicleParams& p = c.vehicle;
     v.positive("length", &p.length, 20.0);
     v.positive("width", &p.width, 20.0);
@@ -143,10 +152,7 @@ void loadPlannerConfig(const YAML::Node& root, PlannerConfig* config, RecoveryCo
     s.rejectUnknown();
   }
   {  // recovery/: config/driver.yaml (its other keys are the collection driver's)
-    YamlReader s(r.child("recovery"), "recovery");
-    const YAML::Node node = root.IsMap() ? root["recovery"] : YAML::Node();
-    if (node && node.IsMap())
-      for (const auto& kv : node) s.allow(kv.first.as<std::string>());
+    YamlReader s = sharedFile(r, "recovery");
     s.number("stuck_min_command", &rc.stuck_min_command, 0.0, 10.0);
     s.number("stuck_max_speed", &rc.stuck_max_speed, 0.0, 10.0);
     s.positive("stuck_time", &rc.stuck_time, 600.0);

@@ -53,8 +53,14 @@ class Pair:
         return math.hypot(self.goal_x - self.start_x, self.goal_y - self.start_y)
 
 
-def usable_cells(classes: np.ndarray, heights: np.ndarray | None, resolution: float, config: PairConfig) -> np.ndarray:
-    """Boolean (ny, nx): where a start or a goal may be."""
+def slope_deg(heights: np.ndarray, resolution: float) -> np.ndarray:
+    """The ground's slope (deg) at each cell of a height grid."""
+    gy, gx = np.gradient(heights.astype(np.float64), resolution)
+    return np.degrees(np.arctan(np.hypot(gx, gy)))
+
+
+def usable_cells(classes: np.ndarray, slope: np.ndarray | None, resolution: float, config: PairConfig) -> np.ndarray:
+    """Boolean (ny, nx): where a start or a goal may be (``slope``: slope_deg, None unknown)."""
     ok = (classes == 1) | (classes == 2)
     free = (classes != OBSTACLE).astype(np.uint8)
     distance = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * resolution
@@ -62,9 +68,8 @@ def usable_cells(classes: np.ndarray, heights: np.ndarray | None, resolution: fl
     margin = int(math.ceil(config.margin / resolution))
     ok[:margin, :] = ok[-margin:, :] = False
     ok[:, :margin] = ok[:, -margin:] = False
-    if heights is not None:
-        gy, gx = np.gradient(heights.astype(np.float64), resolution)
-        ok &= np.degrees(np.arctan(np.hypot(gx, gy))) <= config.max_slope_deg
+    if slope is not None:
+        ok &= slope <= config.max_slope_deg
     return ok
 
 
@@ -77,12 +82,12 @@ def make_pairs(
 ) -> list[Pair]:
     """``config.pairs`` pairs (fewer when the world has no more); cell (iy, ix) is centred at
     origin + (ix, iy) * resolution, the ground truth's layout (GroundTruthMap)."""
-    ok = usable_cells(classes, heights, resolution, config)
+    slope = None if heights is None else slope_deg(heights, resolution)
+    ok = usable_cells(classes, slope, resolution, config)
     # Connected ground: medium or high, not steeper than max_climb_deg, room for the vehicle.
     passable = (classes == 1) | (classes == 2)
-    if heights is not None:
-        gy, gx = np.gradient(heights.astype(np.float64), resolution)
-        passable &= np.degrees(np.arctan(np.hypot(gx, gy))) <= config.max_climb_deg
+    if slope is not None:
+        passable &= slope <= config.max_climb_deg
     room = cv2.distanceTransform(passable.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * resolution
     _, component = cv2.connectedComponents((room >= config.room).astype(np.uint8), connectivity=8)
     cells = np.argwhere(ok)
