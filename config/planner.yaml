@@ -22,6 +22,8 @@ publish_passes: true            # planner/tilt_paths/deg_00 ... deg_40
 backoff_distance: 2.0           # m reversed straight after a slope stop or with no forward path (0: never)
 backoff_speed: 0.5              # m/s
 heights_dir: ""                 # a sim ground-truth folder whose heights are known in advance (the oracle); "": none
+goal_settle: 1.0                # s at rest after a goal is accepted (the vehicle settles after a reset); its time counts after
+idle_hold: 0.0                  # s (wall) a sim in lockstep is held at the first idle tick until a goal comes (0: never)
 grid:                           # the planner's lattice: the world (config/world.yaml), cells
   resolution: 0.25              # centred on multiples of resolution (map.yaml's grid anchor)
   size_x: 100.0

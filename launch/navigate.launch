@@ -16,6 +16,9 @@
   <arg name="stop_after" default="0.0"/>
   <arg name="planner_config" default="$(dirname)/../config/planner.yaml"/>
   <arg name="goal_timeout" default="300.0"/>         <!-- s of sim time on one goal -->
+  <!-- s of wall time the planner holds a sim in lockstep at its first idle tick until the next
+       goal (ssma navigate: resets and goals at the same ticks every run); 0: no hold -->
+  <arg name="idle_hold" default="0.0"/>
   <!-- a ground-truth folder whose heights the planner knows in advance (the oracle); "": none -->
   <arg name="heights_dir" default=""/>
   <!-- costs:=costmap only: the LSTM (ssma train-lstm), the frozen feature extractor (ssma
@@ -51,6 +54,7 @@
     <rosparam command="load" file="$(dirname)/../config/driver.yaml" ns="recovery"/>
     <param name="costs" value="$(arg costs)"/>
     <param name="goal_timeout" type="double" value="$(arg goal_timeout)"/>
+    <param name="idle_hold" type="double" value="$(arg idle_hold)"/>
     <param name="heights_dir" value="$(arg heights_dir)"/>
   </node>
 

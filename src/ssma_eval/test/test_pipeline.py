@@ -128,6 +128,7 @@ def test_stages_skip_without_inputs_and_record_failures(tmp_path, monkeypatch):
     assert not stages.lstm() and stages.status["lstm"]["status"] == "skipped"
     assert not stages.map() and "checkpoints" in stages.status["map"]["reason"]
     assert not stages.vo() and "eval worlds" in stages.status["vo"]["reason"]
+    assert not stages.navigate() and "lstm, extractor, head" in stages.status["navigate"]["reason"]
     # A real subcommand that fails (no such bag): its exit status and log are kept.
     assert not stages.command("dataset", ["dataset", str(tmp_path / "missing.bag"), "--out", str(tmp_path / "d")])
     failed = stages.status["dataset"]
@@ -149,7 +150,7 @@ def test_report_says_what_is_missing(tmp_path):
     text = write_report(tmp_path, summary).read_text()
     assert "| cnn | skipped | 0 | r |" in text
     assert "| train-11 | 11 | 100 | 2 |" in text
-    assert text.count("Not produced") == 4  # Tables 1, 2 and 3, the visual odometry
+    assert text.count("Not produced") == 5  # Tables 1, 2 and 3, the visual odometry, the navigation
 
 
 def test_the_pipeline_module_keeps_its_names_and_the_command():

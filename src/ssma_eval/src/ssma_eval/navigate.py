@@ -5,7 +5,11 @@ of its own (a world of config/world.yaml with ``--steep-mounds`` mounds the moto
 climb), draws the start-goal pairs from the world's ground truth (ssma_eval.navigate_pairs:
 the same pairs for every arm), and for each pair puts the vehicle at the start facing the
 goal (/sim/reset_vehicle), clears the mobility map (aware arm: nothing known in advance),
-sends the goal on the move_base action and waits for its result. The planner frees a stuck
+sends the goal on the move_base action and waits for its result. The sim is in lockstep with
+the planner, which holds it at its first idle tick after a goal (``idle_hold``): the reset is
+stamped with that tick and the goal starts a settling second after it, so that every run drives
+the same ticks, however fast the machine (a goal that could not be synchronised so is marked
+``"synchronised": false``). The planner frees a stuck
 vehicle as the collection driver does and aborts a goal it gave up on, could not plan to for
 10 s or did not reach in ``--goal-timeout`` s: the same rule for every arm. Then it reads the
 simulator's own bag: per goal the distance driven and the No-Go episodes by cause
@@ -23,6 +27,7 @@ import dataclasses
 import json
 import os
 import pathlib
+import re
 import shutil
 import sys
 import threading
@@ -36,6 +41,9 @@ from ssma_eval.paths import repo_root
 from ssma_eval.run_env import free_port, ros_environment
 
 ARMS = {"aware": "costmap", "unaware": "none", "oracle": "ground_truth"}
+#: the aware arm's sim runs at real time: ssl_node and map_node are not in the lockstep (the
+#: planner waits for no costmap), and an unthrottled sim outruns them (frames dropped)
+AWARE_REAL_TIME_FACTOR = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,7 +55,11 @@ class NavigateConfig:
     goal_timeout: float = 150.0  #: s of sim time on one goal before the planner aborts it
     real_time_factor: float = 0.0  #: 0: as fast as it runs (lockstep: the sim waits for the planner)
     lockstep: float = 0.1  #: s, the planner's 10 Hz
-    settle: float = 1.0  #: s of sim time after a reset before the goal is sent
+    #: s of wall time the planner holds the sim at its first idle tick for the next reset and goal
+    #: (planner.yaml idle_hold): they then happen at the same ticks every run
+    idle_hold: float = 30.0
+    #: s of wall time the clock must stand still before the sim counts as held
+    held_after: float = 0.3
     startup_timeout: float = 180.0  #: s of wall time for roslaunch and the world
     lstm: str = ""
     extractor: str = ""
@@ -86,6 +98,7 @@ def launch_command(root: pathlib.Path, port: int, out: pathlib.Path, config: Nav
         f"ground_truth_dir:={out / 'ground_truth'}",
         f"stats_file:={out / 'sim_stats.json'}",
         f"goal_timeout:={config.goal_timeout}",
+        f"idle_hold:={config.idle_hold}",
     ]
     if config.snapshot_time > 0:
         cmd += ["snapshots:=true", f"snapshot_times:=[{config.snapshot_time}]", f"out_dir:={out}"]
@@ -171,23 +184,37 @@ class Driver:
         with self._lock:
             return self._sim_time
 
-    def sleep_sim(self, seconds: float, wall_limit: float = 60.0) -> None:
-        end, deadline = self.sim_time() + seconds, time.monotonic() + wall_limit
-        while self.sim_time() < end and time.monotonic() < deadline:
+    def wait_held(self, held_after: float, wall_limit: float) -> float | None:
+        """The sim time at which the planner holds the sim (its clock has stood still for
+        ``held_after`` s of wall time), or None when it did not within ``wall_limit`` s."""
+        deadline = time.monotonic() + wall_limit
+        last, since = self.sim_time(), time.monotonic()
+        while time.monotonic() < deadline:
             time.sleep(0.02)
+            now = self.sim_time()
+            if now != last:
+                last, since = now, time.monotonic()
+            elif now > 0 and time.monotonic() - since >= held_after:
+                return now
+        return None
 
-    def reset(self, pair: Pair) -> str:
+    def reset(self, pair: Pair, held_at: float | None, period: float) -> str:
+        """The vehicle to the pair's start: with the sim held at ``held_at`` (waiting for the
+        command of the tick a period before), stamped with that tick, so that it happens now,
+        at the same tick every run; otherwise at once."""
         import rospy
 
-        response = self._reset(random=False, x=pair.start_x, y=pair.start_y, yaw=pair.start_yaw, stamp=rospy.Time())
+        stamp = rospy.Time() if held_at is None else rospy.Time.from_sec(max(0.0, held_at - period))
+        response = self._reset(random=False, x=pair.start_x, y=pair.start_y, yaw=pair.start_yaw, stamp=stamp)
         if not response.success:
             return response.message or "reset failed"
         if self._aware:
             self._clear()
         return ""
 
-    def drive(self, pair: Pair, wall_timeout: float) -> dict:
-        """Sends the goal; its result, and the sim times it was sent and ended."""
+    def drive(self, pair: Pair, wall_timeout: float, t0: float | None = None) -> dict:
+        """Sends the goal; its result, the sim time ``t0`` (the reset's; default: now) and the
+        tick it ended at (the planner's result says; else the clock when the result came)."""
         import rospy
         from move_base_msgs.msg import MoveBaseGoal
 
@@ -196,7 +223,7 @@ class Driver:
         g.target_pose.pose.position.x = pair.goal_x
         g.target_pose.pose.position.y = pair.goal_y
         g.target_pose.pose.orientation.w = 1.0
-        t0 = self.sim_time()
+        t0 = self.sim_time() if t0 is None else t0
         with self._lock:
             self._plans = []
         self.client.send_goal(g)
@@ -214,14 +241,17 @@ class Driver:
         names = {GoalStatus.SUCCEEDED: "reached", GoalStatus.ABORTED: "aborted", GoalStatus.PREEMPTED: "preempted"}
         with self._lock:
             plans = list(self._plans)
+        text = self.client.get_goal_status_text()
+        ended = re.search(r"\(ended at ([0-9.]+) s\)", text)
         return {
             "plans": len(plans),
             "first_plan": plans[0] if plans else [],
             "last_plan": plans[-1] if plans else [],
             "result": names.get(state, "no result") if finished else "wall timeout",
-            "text": self.client.get_goal_status_text(),
+            "text": text,
             "t_start": round(t0, 3),
-            "t_end": round(self.sim_time(), 3),
+            "t_end": round(float(ended.group(1)) if ended else self.sim_time(), 3),
+            "synchronised": ended is not None,
         }
 
     def stop(self) -> None:
@@ -248,10 +278,26 @@ def save_costmap(msg, path: pathlib.Path) -> None:
     )
 
 
-def analyse(bag: pathlib.Path, vehicle_yaml: pathlib.Path, goals: list[dict]) -> dict:
-    """Per goal the distance driven and the No-Go episodes by cause; the arm's figures."""
+def track_of(xy, spacing: float = 0.5) -> list[list[float]]:
+    """The positions of a drive thinned to one every ``spacing`` m (first and last kept), rounded
+    to cm: what the report draws."""
     import numpy as np
 
+    if len(xy) == 0:
+        return []
+    keep, last = [0], xy[0]
+    for i in range(1, len(xy)):
+        if np.hypot(*(xy[i] - last)) >= spacing:
+            keep.append(i)
+            last = xy[i]
+    if keep[-1] != len(xy) - 1:
+        keep.append(len(xy) - 1)
+    return [[round(float(xy[i][0]), 2), round(float(xy[i][1]), 2)] for i in keep]
+
+
+def analyse(bag: pathlib.Path, vehicle_yaml: pathlib.Path, goals: list[dict]) -> dict:
+    """Per goal (into each goal's dict) the distance driven, the No-Go episodes by cause, the time
+    and the track driven; returns the arm's figures (:func:`arm_figures`)."""
     from ssma_eval.bag_summary import SummaryConfig, distance_driven, read_bag, read_motor_max_torque
     from ssma_eval.stuck import StateSamples, count_by_cause, detect_stuck
 
@@ -263,27 +309,35 @@ def analyse(bag: pathlib.Path, vehicle_yaml: pathlib.Path, goals: list[dict]) ->
         a, b = g["t_start"], g["t_end"]
         om = (contents.odom_t >= a) & (contents.odom_t <= b)
         g["path_m"] = round(distance_driven(contents.odom_t[om], contents.odom_xy[om], cfg.teleport_speed), 2)
+        g["track"] = track_of(contents.odom_xy[om])
         sm = (s.t >= a) & (s.t <= b)
         window = StateSamples.from_arrays(s.t[sm], s.accelerator[sm], s.speed[sm], s.motor_torque[sm], s.wheel_slip[sm])
         counts = count_by_cause(detect_stuck(window, torque, cfg.stuck))
         g["nogo"] = {"traction": counts["traction"], "torque": counts["torque"]}
         g["time_s"] = round(b - a, 2)
+    return arm_figures(goals)
+
+
+def arm_figures(goals: list[dict]) -> dict:
+    """An arm's figures over its goals (those :func:`analyse` has measured; one world's or several
+    pooled): goals reached, No-Go events per km driven by cause (every goal's distance and events,
+    reached or not), and the mean time and path of the goals reached."""
+    import numpy as np
+
     n = len(goals)
     reached = [g for g in goals if g["result"] == "reached"]
     km = sum(g["path_m"] for g in goals) / 1000.0
     traction = sum(g["nogo"]["traction"] for g in goals)
     torque_events = sum(g["nogo"]["torque"] for g in goals)
     mean = lambda v: round(float(np.mean(v)), 2) if v else None  # noqa: E731
+    per_km = lambda k: round(k / km, 2) if km > 0 else None  # noqa: E731
     return {
         "goals": n,
         "goals_reached": len(reached),
         "goals_reached_pct": round(100.0 * len(reached) / n, 1) if n else None,
         "nogo_events": {"traction": traction, "torque": torque_events},
-        "nogo_per_km": round((traction + torque_events) / km, 2) if km > 0 else None,
-        "nogo_per_km_by_cause": {
-            "traction": round(traction / km, 2) if km > 0 else None,
-            "torque": round(torque_events / km, 2) if km > 0 else None,
-        },
+        "nogo_per_km": per_km(traction + torque_events),
+        "nogo_per_km_by_cause": {"traction": per_km(traction), "torque": per_km(torque_events)},
         "km": round(km, 3),
         "time_s": mean([g["time_s"] for g in reached]),
         "path_m": mean([g["path_m"] for g in reached]),
@@ -329,11 +383,12 @@ def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> t
         if len(pairs) < config.pairs.pairs:
             raise RuntimeError(f"only {len(pairs)} of {config.pairs.pairs} start-goal pairs in world {config.seed}")
         for i, pair in enumerate(pairs):
-            why = driver.reset(pair)
+            held_at = driver.wait_held(config.held_after, config.idle_hold)
+            why = driver.reset(pair, held_at, config.lockstep)
             if why:
                 raise RuntimeError(f"pair {i}: reset failed: {why}")
-            driver.sleep_sim(config.settle)
-            g = {"pair": i, **dataclasses.asdict(pair), **driver.drive(pair, per_goal)}
+            g = {"pair": i, **dataclasses.asdict(pair), **driver.drive(pair, per_goal, held_at)}
+            g["synchronised"] = g["synchronised"] and held_at is not None
             goals.append(g)
             save_costmap(driver.costmap(), out / "costmaps" / f"goal_{i:02d}.npz")
             say(
@@ -382,7 +437,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pair-seed", type=int, default=d.pairs.seed, help="seed of the pairs' draw (default 0)")
     parser.add_argument("--steep-mounds", type=int, default=d.steep_mounds, help=f"(default {d.steep_mounds})")
     parser.add_argument("--goal-timeout", type=float, default=d.goal_timeout, help="s of sim time a goal")
-    parser.add_argument("--real-time-factor", type=float, default=d.real_time_factor, help="0: as fast as it runs")
+    parser.add_argument(
+        "--real-time-factor",
+        type=float,
+        help=f"0: as fast as it runs (default: {d.real_time_factor:g}; aware arm {AWARE_REAL_TIME_FACTOR:g}, "
+        "its camera chain does not wait for the sim)",
+    )
     parser.add_argument("--lstm", default="", help="aware arm: ssma train-lstm checkpoint.pt")
     parser.add_argument("--extractor", default="", help="aware arm: ssma train-cnn checkpoint.pt")
     parser.add_argument("--head", default="", help="aware arm: ssma train-ssl checkpoint.pt (copied into --out)")
@@ -412,7 +472,11 @@ def main_config(args: argparse.Namespace) -> NavigateConfig:
         pairs=dataclasses.replace(PairConfig(), pairs=args.pairs, seed=args.pair_seed),
         steep_mounds=args.steep_mounds,
         goal_timeout=args.goal_timeout,
-        real_time_factor=args.real_time_factor,
+        real_time_factor=(
+            args.real_time_factor
+            if args.real_time_factor is not None
+            else (AWARE_REAL_TIME_FACTOR if args.arm == "aware" else NavigateConfig.real_time_factor)
+        ),
         lstm=str(pathlib.Path(args.lstm).resolve()) if args.lstm else "",
         extractor=str(pathlib.Path(args.extractor).resolve()) if args.extractor else "",
         head=head,

@@ -26,7 +26,11 @@ inputs are missing is skipped with the reason, and the report says what is missi
 7. ``map``       ``ssma map-eval`` on the first eval world: Table 3, maps against the ground truth
 8. ``vo``        ``ssma vo-export``, ``vo`` and ``vo-eval`` of the eval worlds: monocular visual
                  odometry against the ground truth (vo/vo.json, vo/vo.png; issue 18)
-9. ``report``    report.md and summary.json
+9. ``navigate``  ``ssma navigate`` of each evaluation world (with steep mounds) and arm (unaware,
+                 oracle, aware: the planner on no costs, the ground truth's, the online combined
+                 model's map), then ``ssma navigate-summary``: goals reached, No-Go per km by cause,
+                 time and path (navigate/navigation.json, .png; issue 19)
+10. ``report``   report.md and summary.json
 
 This module is the command (its options, and run_pipeline, which runs the stages and writes
 summary.json and report.md); the parts are modules of their own: scenario_stages
@@ -100,6 +104,8 @@ def run_pipeline(config: PipelineConfig, results: pathlib.Path | None = None) ->
         # Last: it needs only the eval bags and no stage uses its poses, so the paper's stages
         # run as before and a VO problem cannot hold them up.
         stages.vo()
+        # The planner's experiment: it needs the checkpoints and makes worlds of its own.
+        stages.navigate()
     except KeyboardInterrupt:
         print("\nssma scenario: interrupted", file=sys.stderr)
         stages.status["interrupted"] = {"status": "failed", "wall_s": 0.0, "reason": "interrupted"}
@@ -163,6 +169,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, metavar="N", help=f"torch threads (default {d.threads})")
     parser.add_argument("--no-snapshots", action="store_true", help="no rviz snapshots")
     parser.add_argument(
+        "--navigate-pairs",
+        type=int,
+        metavar="N",
+        help=f"start-goal pairs per evaluation world of the navigate stage (default {d.navigate_pairs}; 0: none)",
+    )
+    parser.add_argument(
         "--out", type=pathlib.Path, metavar="DIR", help="folder of the runs and of 'latest' (default results/)"
     )
 
@@ -178,12 +190,15 @@ def config_from_args(args: argparse.Namespace) -> PipelineConfig:
         "eval_seeds": args.eval_seeds,
         "jobs": args.jobs,
         "threads": args.threads,
+        "navigate_pairs": args.navigate_pairs,
     }
     config = dataclasses.replace(config, **{k: v for k, v in changes.items() if v is not None})
     if args.no_snapshots:
         config = dataclasses.replace(config, snapshots=False)
     if config.duration <= 0 or config.ssl_duration <= 0 or config.jobs < 1 or config.threads < 1:
         raise ValueError("--duration and --ssl-duration must be > 0, --jobs and --threads >= 1")
+    if config.navigate_pairs < 0:
+        raise ValueError("--navigate-pairs must be >= 0")
     seeds = [s for _, s in config.worlds()]
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"a world seed is used twice ({seeds}): evaluation worlds must be unseen")

@@ -199,6 +199,73 @@ def vo_section(run_dir: pathlib.Path, vo: dict | None) -> list[str]:
     return r
 
 
+def _num(v, fmt: str = "{:.1f}") -> str:
+    return "—" if v is None else fmt.format(v)
+
+
+def navigate_section(run_dir: pathlib.Path, nav: dict | None) -> list[str]:
+    """The navigate stage's table (per arm, pooled over the evaluation worlds), the targets, the
+    plot and the rviz snapshot of the aware arm."""
+    r = ["## Navigation: the planner drives itself (issue 19)\n"]
+    if not nav:
+        return r + ["Not produced (see the navigate stage).\n"]
+    seeds = nav.get("world_seeds") or []
+    r.append(
+        f"{nav.get('pairs_per_world')} seeded start-goal pairs on each evaluation world {seeds} (with "
+        f"{nav.get('steep_mounds')} mounds the motor cannot climb), each 40-60 m apart with the straight line "
+        "over low-mobility ground, driven by the same planner (Hybrid A* + a timed elastic band in 9 tilt "
+        "passes) with three costmaps: *unaware* none (obstacles only: the paper's navigation), *oracle* the "
+        "ground-truth classes, *aware* the online combined model's map (camera + proprioception, built while "
+        "driving, cleared at every goal). Obstacles: "
+        f"{', '.join(nav.get('obstacles') or [])}. A stuck vehicle frees itself as the collection driver "
+        "does; a goal is aborted when the recovery gives up, after 10 s without a plan, or after "
+        f"{_num(nav.get('goal_timeout_s'), '{:.0f}')} s. No-Go events (the labeler's rule on the sim's bag) per km "
+        "driven over every goal; time and path: means over the goals reached.\n"
+    )
+    r.append(
+        "| arm | goals reached | % | No-Go per km | traction /km | torque /km | time to goal s | path m | wall s |"
+    )
+    r.append("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for arm in ("unaware", "oracle", "aware"):
+        f = nav.get(arm)
+        if not f:
+            continue
+        cause = f.get("nogo_per_km_by_cause") or {}
+        r.append(
+            f"| {arm} | {f['goals_reached']}/{f['goals']} | {_num(f['goals_reached_pct'])} "
+            f"| {_num(f['nogo_per_km'], '{:.2f}')} "
+            f"| {_num(cause.get('traction'), '{:.2f}')} | {_num(cause.get('torque'), '{:.2f}')} | {_num(f['time_s'])} "
+            f"| {_num(f['path_m'])} | {_num(f.get('wall_s'), '{:.0f}')} |"
+        )
+    r.append("")
+    names = {
+        "nogo_reduction_pct": "No-Go per km fewer than the unaware arm's, %",
+        "goals_reached_pct": "goals reached, %",
+        "time_ratio": "time to goal / the unaware arm's",
+        "oracle_margin": "No-Go per km / the oracle's",
+    }
+    verdict = {True: "met", False: "**not met**", None: "not measurable"}
+    r.append("Targets of the aware arm:\n")
+    for key, t in (nav.get("targets") or {}).items():
+        r.append(f"- {names.get(key, key)}: {t.get('value')} ({t.get('bound')}): {verdict[t.get('met')]}")
+    errors = [e for arm in ("unaware", "oracle", "aware") for e in (nav.get(arm) or {}).get("errors", [])]
+    if errors:
+        r.append("\nRuns that stopped early: " + "; ".join(errors))
+    r.append("")
+    plot = run_dir / "navigate" / "navigation.png"
+    if plot.is_file():
+        r.append(f"![the arms' drives and No-Go per km]({relpath(run_dir, plot)})\n")
+    snaps = sorted(run_dir.glob("navigate/aware-*/snapshots/*.png"))
+    if snaps:
+        r.append(
+            "rviz during the aware arm's first goal (config/rviz/navigate.rviz): the learned costmap over the "
+            "ground-truth classes, the global plan, the nine tilt passes (green 0 deg to red 40 deg) and the "
+            "chosen band.\n"
+        )
+        r.append(" ".join(f"![rviz navigate]({relpath(run_dir, p)})" for p in snaps[:2]) + "\n")
+    return r
+
+
 def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
     """report.md: the paper's tables and figures regenerated from this run's files."""
     r = []
@@ -315,6 +382,7 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
         r.append("Not produced (see the map stage).\n")
     r.extend(map_snapshot_section(run_dir))
     r.extend(vo_section(run_dir, summary.get("vo")))
+    r.extend(navigate_section(run_dir, summary.get("navigation")))
     snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"), key=snapshot_order)
     if snaps:
         r.append("## rviz snapshots of the self-supervised drive\n")

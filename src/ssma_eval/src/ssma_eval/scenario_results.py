@@ -132,6 +132,9 @@ def collect_results(run_dir: pathlib.Path) -> dict:
     vo = vo_results(run_dir / "vo")
     if vo:
         out["vo"] = vo
+    navigation = read_json(run_dir / "navigate" / "navigation.json")
+    if navigation:
+        out["navigation"] = navigation
     return out
 
 

@@ -14,6 +14,7 @@ import time
 
 from ssma_eval.paths import repo_root
 from ssma_eval.scenario import ScenarioConfig, collect_run
+from ssma_eval.scenario_navigate import NavigateStageConfig, navigate_steps
 from ssma_eval.scenario_vo import VoStageConfig, camera_height, delete_frames, vo_steps
 from ssma_eval.vo_command import vo_run_binary
 from ssma_learning.config import ConfigError
@@ -45,6 +46,8 @@ class PipelineConfig:
     train_spacing: float = 0.25
     eval_spacing: float = 0.25  #: m driven between validation BEV frames
     seed: int = 0  #: seed of the learning stages
+    #: the navigation experiment's start-goal pairs per evaluation world (0: no navigate stage)
+    navigate_pairs: int = NavigateStageConfig.pairs
 
     def scenario(self, name: str, seed: int) -> ScenarioConfig:
         """The collection run of the world ``name`` (a role from :meth:`worlds`)."""
@@ -77,6 +80,7 @@ QUICK = PipelineConfig(
     cnn_epochs=1,
     train_spacing=1.0,
     eval_spacing=1.0,
+    navigate_pairs=1,
 )
 
 
@@ -325,3 +329,22 @@ class Stages:
         finally:
             if not config.keep_frames:
                 delete_frames(out)
+
+    # -- 9. navigation ---------------------------------------------------------------
+    def navigate(self) -> bool:
+        """The planner's three arms on the evaluation worlds (with their steep mounds); the aware
+        arm starts from this run's LSTM, CNN extractor and self-supervised head."""
+        cfg = self.config
+        if cfg.navigate_pairs < 1:
+            return self.skip("navigate", "navigate_pairs is 0")
+        checkpoints = {
+            "lstm": self.lstm_checkpoint(),
+            "extractor": self.run_dir / "cnn" / "checkpoint.pt",
+            "head": self.run_dir / "ssl" / "checkpoint.pt",
+        }
+        missing = [k for k, p in checkpoints.items() if not p.is_file()]
+        if missing:
+            return self.skip("navigate", f"the aware arm needs the checkpoints ({', '.join(missing)})")
+        config = dataclasses.replace(NavigateStageConfig(), pairs=cfg.navigate_pairs)
+        steps = navigate_steps(list(cfg.eval_seeds), self.run_dir / "navigate", checkpoints, config)
+        return self.command("navigate", *steps)

@@ -40,6 +40,15 @@ struct PlannerNodeConfig {
   /// pitch while driving). Read once it exists (the simulator writes it as it starts).
   std::string heights_dir;
   double backoff_speed = 0.5;
+  /// s of sim time the vehicle is held at rest after a goal is accepted (it settles after a
+  /// reset) before it drives; the goal's time and timeouts count from its end.
+  double goal_settle = 1.0;
+  /// s of wall time that, with the simulator in lockstep, the planner holds the sim while it
+  /// has no goal: the first tick after start-up or a goal's end is answered only when the next
+  /// goal arrives (then the goal starts at that tick + goal_settle, whatever the machine's
+  /// speed: an experiment's resets and goals happen at the same ticks every run), or when this
+  /// time is up (then the sim runs on). 0: no hold.
+  double idle_hold = 0.0;
   // The planner's lattice: cells centred on multiples of resolution from the centre (the
   // simulator's ground truth and map_node's grid anchor), covering size_x x size_y m.
   double resolution = 0.25;

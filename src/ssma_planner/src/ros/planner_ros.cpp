@@ -88,6 +88,7 @@ PlannerNode::PlannerNode(ros::NodeHandle& nh, const PlannerParams& params)
   nh.param("/sim/lockstep", lockstep, 0.0);
   nh.param("/sim/sensors/odom_rate", odom_rate, 50.0);
   double period = 1.0 / c.control_rate;
+  lockstep_ = lockstep > 0;
   if (lockstep > 0) {
     if (std::abs(lockstep - period) > 1e-9)
       ROS_INFO("planner: the simulator's lockstep sets the control period: %.3f s", lockstep);
@@ -114,6 +115,11 @@ PlannerNode::PlannerNode(ros::NodeHandle& nh, const PlannerParams& params)
   action_->registerGoalCallback([this] { onActionGoal(); });
   action_->registerPreemptCallback([this] { onActionPreempt(); });
   action_->start();
+  if (c.idle_hold > 0 && lockstep_)
+    hold_timer_ = nh.createWallTimer(ros::WallDuration(0.05), [this](const ros::WallTimerEvent&) {
+      if (!held_ticks_.empty() && (ros::WallTime::now() - held_since_).toSec() > params_.node.idle_hold)
+        releaseHold("no goal within idle_hold");
+    });
   ROS_INFO("planner: costs %s, obstacles %s, %dx%d cells of %.2f m, %d tilt passes, control every %.3f s",
            toString(c.costs).c_str(), c.obstacles.c_str(), map_.geometry().width, map_.geometry().height,
            map_.geometry().resolution, params_.planner.tilt.passes, ticks_.period());
@@ -184,7 +190,7 @@ void PlannerNode::onCostmap(const nav_msgs::OccupancyGrid::ConstPtr& msg) {
   last_costmap_ = ros::Time::now();
 }
 
-std::string PlannerNode::setGoal(const geometry_msgs::PoseStamped& in, bool from_action, const ros::Time& now) {
+std::string PlannerNode::setGoal(const geometry_msgs::PoseStamped& in, bool from_action) {
   if (!finite(in.pose)) return "the goal is not a finite pose";
   geometry_msgs::PoseStamped g = in;
   const std::string frame = in.header.frame_id.empty() ? params_.node.map_frame : in.header.frame_id;
@@ -211,11 +217,14 @@ std::string PlannerNode::setGoal(const geometry_msgs::PoseStamped& in, bool from
     move_base_msgs::MoveBaseResult r;
     action_->setPreempted(r, "a new goal on move_base_simple/goal");
   }
-  goal_ = Goal{g.pose.position.x, g.pose.position.y, now, from_action};
+  // It starts goal_settle after the held tick (the same tick every run), or after the next one.
+  const ros::Time from = held_ticks_.empty() ? last_tick_ + ros::Duration(ticks_.period()) : held_ticks_.front();
+  const ros::Time start = from + ros::Duration(params_.node.goal_settle);
+  goal_ = Goal{g.pose.position.x, g.pose.position.y, start, from_action};
   path_.clear();
   path_index_ = 0;
   last_plan_ = ros::Time();
-  last_plan_ok_ = now;
+  last_plan_ok_ = start;
   recovery_.reset();
   tilt_.reset();
   backoff_.active = false;
@@ -223,12 +232,13 @@ std::string PlannerNode::setGoal(const geometry_msgs::PoseStamped& in, bool from
   pitch_filtered_ = std::numeric_limits<double>::quiet_NaN();
   map_dirty_ = true;
   ++counts_["goals_accepted"];
-  ROS_INFO("planner: goal (%.2f, %.2f) accepted", goal_->x, goal_->y);
+  ROS_INFO("planner: goal (%.2f, %.2f) accepted, driving from %.2f s", goal_->x, goal_->y, start.toSec());
+  if (!held_ticks_.empty()) releaseHold("a goal");
   return "";
 }
 
 void PlannerNode::onSimpleGoal(const geometry_msgs::PoseStamped::ConstPtr& msg) {
-  const std::string why = setGoal(*msg, false, ros::Time::now());
+  const std::string why = setGoal(*msg, false);
   if (!why.empty()) {
     ++counts_["goals_refused"];
     ROS_WARN("planner: goal refused: %s", why.c_str());
@@ -237,7 +247,7 @@ void PlannerNode::onSimpleGoal(const geometry_msgs::PoseStamped::ConstPtr& msg) 
 
 void PlannerNode::onActionGoal() {
   const auto goal = action_->acceptNewGoal();
-  const std::string why = setGoal(goal->target_pose, true, ros::Time::now());
+  const std::string why = setGoal(goal->target_pose, true);
   if (!why.empty()) {
     ++counts_["goals_refused"];
     ROS_WARN("planner: goal refused: %s", why.c_str());
@@ -245,13 +255,28 @@ void PlannerNode::onActionGoal() {
   }
 }
 
+void PlannerNode::releaseHold(const char* why) {
+  if (held_ticks_.empty()) return;
+  ROS_INFO("planner: idle hold of %zu tick(s) from %.2f s released: %s", held_ticks_.size(),
+           held_ticks_.front().toSec(), why);
+  for (const ros::Time& t : held_ticks_) publishCommand(t, ssma_msgs::DriveCommand::SPEED, 0.0, 0.0, 0.0, 0);
+  held_ticks_.clear();
+  hold_armed_ = false;
+}
+
 void PlannerNode::onActionPreempt() {
-  if (goal_ && goal_->from_action) goal_.reset();
+  if (goal_ && goal_->from_action) {
+    goal_.reset();
+    hold_armed_ = true;
+  }
   action_->setPreempted(move_base_msgs::MoveBaseResult(), "preempted");
 }
 
-void PlannerNode::endGoal(bool success, const std::string& text) {
+void PlannerNode::endGoal(bool success, const std::string& in) {
   if (!goal_) return;
+  // The tick it ended at, for whoever measures the goal's time and path (ssma navigate).
+  const std::string text = in + fmt(" (ended at %.2f s)", last_tick_.toSec());
+  hold_armed_ = true;
   ++counts_[success ? "goals_reached" : "goals_aborted"];
   if (success) ROS_INFO("planner: %s", text.c_str());
   else ROS_WARN("planner: %s", text.c_str());
@@ -288,9 +313,16 @@ void PlannerNode::hold(const ros::Time& t, const std::string& why) {
 }
 
 void PlannerNode::tick(const ros::Time& t, const nav_msgs::Odometry* odom) {
+  last_tick_ = t;
   if (t - last_diagnostics_ >= ros::Duration(1.0)) {
     publishDiagnostics(t);
     last_diagnostics_ = t;
+  }
+  if (!goal_ && lockstep_ && params_.node.idle_hold > 0 && (hold_armed_ || !held_ticks_.empty())) {
+    if (held_ticks_.empty()) held_since_ = ros::WallTime::now();
+    held_ticks_.push_back(t);  // answered when a goal arrives (releaseHold)
+    state_ = "idle (holding the sim for a goal)";
+    return;
   }
   if (!odom) return hold(t, "pose lost: odometry not finite");
   // base_link in the map frame.
@@ -329,6 +361,7 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
     reason_.clear();
     return;
   }
+  if (t < goal_->since - ros::Duration(1e-6)) return hold(t, "settling before the goal");
   if (!have_obstacles_) return hold(t, "waiting for the obstacle cells (ground_truth/terrain)");
   if (!loadHeights()) return hold(t, "waiting for the ground heights of " + params_.node.heights_dir);
   if (c.costs == CostSource::kCostmap) {

@@ -88,7 +88,7 @@ class PlannerNode {
   void onActionPreempt();
 
   /// The goal's reason for refusal ("" when accepted, and then it is the goal).
-  std::string setGoal(const geometry_msgs::PoseStamped& goal, bool from_action, const ros::Time& now);
+  std::string setGoal(const geometry_msgs::PoseStamped& goal, bool from_action);
   void endGoal(bool success, const std::string& text);
   void tick(const ros::Time& t, const nav_msgs::Odometry* odom);
   void drive(const ros::Time& t, const Pose2& pose, double speed, double uphill_pitch);
@@ -118,9 +118,17 @@ class PlannerNode {
 
   struct Goal {
     double x = 0, y = 0;
-    ros::Time since;
+    ros::Time since;  //!< the tick it starts driving (after goal_settle): its time counts from here
     bool from_action = false;
   };
+  /// Answers the held ticks (zero commands) and ends the idle hold until the next goal's end.
+  void releaseHold(const char* why);
+  bool lockstep_ = false;
+  bool hold_armed_ = true;             //!< the next idle tick is held (PlannerNodeConfig::idle_hold)
+  std::vector<ros::Time> held_ticks_;  //!< ticks not answered yet, in order
+  ros::WallTime held_since_;
+  ros::WallTimer hold_timer_;
+  ros::Time last_tick_;                //!< the latest tick served
   std::optional<Goal> goal_;
   std::vector<Pose2> path_;
   size_t path_index_ = 0;
