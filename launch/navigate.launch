@@ -27,6 +27,13 @@
   <arg name="lstm" default=""/>
   <arg name="extractor" default=""/>
   <arg name="head" default=""/>
+  <!-- costs:=costmap: online: ssl_node trains the head while driving (real time only: its
+       training and the map run beside the sim, not in its lockstep); frozen: visual_node
+       segments every frame with the head as it is, map_node takes the inputs in stamp order and
+       the planner waits for the costmap of each tick (costmap_sync), so that the sim may run as
+       fast as the chain keeps up and a run repeats exactly -->
+  <arg name="model" default="online"/>
+  <arg name="costmap_sync" default="1.5"/>           <!-- s, model:=frozen: planner_node's costmap_sync -->
   <arg name="required" default="true"/>
   <!-- rviz snapshots (config/rviz/navigate.rviz) at these sim times into out_dir/snapshots -->
   <arg name="snapshots" default="false"/>
@@ -39,6 +46,9 @@
     <arg name="world_config" value="$(arg world_config)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     <arg name="lockstep" value="$(arg lockstep)"/>
+    <!-- model:=frozen: the planner sends its ready message once the camera chain is up (three
+         nodes loading torch: tens of seconds on a busy machine) -->
+    <arg if="$(eval costs == 'costmap' and model == 'frozen')" name="lockstep_start_timeout" value="240.0"/>
     <arg name="spawn" value="$(arg spawn)"/>
     <arg name="bag" value="$(arg bag)"/>
     <arg name="ground_truth_dir" value="$(arg ground_truth_dir)"/>
@@ -55,16 +65,33 @@
     <param name="costs" value="$(arg costs)"/>
     <param name="goal_timeout" type="double" value="$(arg goal_timeout)"/>
     <param name="idle_hold" type="double" value="$(arg idle_hold)"/>
+    <param if="$(eval costs == 'costmap' and model == 'frozen')" name="costmap_sync" type="double"
+           value="$(arg costmap_sync)"/>
     <param name="heights_dir" value="$(arg heights_dir)"/>
   </node>
 
-  <include if="$(eval costs == 'costmap' and lstm != '')" file="$(dirname)/ssl.launch">
+  <include if="$(eval costs == 'costmap' and lstm != '' and model == 'online')" file="$(dirname)/ssl.launch">
     <arg name="lstm" value="$(arg lstm)"/>
     <arg name="extractor" value="$(arg extractor)"/>
     <arg name="checkpoint_path" value="$(arg head)"/>
     <arg name="autosave_period" value="0.0"/>
     <arg name="map" value="true"/>
   </include>
+
+  <group if="$(eval costs == 'costmap' and lstm != '' and model == 'frozen')">
+    <param name="use_sim_time" value="true"/>
+    <node pkg="ssma_learning" type="proprio_node.py" name="proprio" output="screen">
+      <param name="checkpoint" value="$(arg lstm)"/>
+    </node>
+    <node pkg="ssma_learning" type="visual_node.py" name="visual" output="screen">
+      <param name="checkpoint" value="$(arg head)"/>
+      <param name="image_queue" value="100"/>
+    </node>
+    <node pkg="ssma_map" type="map_node" name="map" output="screen">
+      <rosparam command="load" file="$(dirname)/../config/map.yaml"/>
+      <param name="ordered" value="true"/>
+    </node>
+  </group>
 
   <node if="$(arg snapshots)" pkg="ssma_eval" type="snapshot_node.py" name="snapshots" output="screen">
     <rosparam param="times" subst_value="true">$(arg snapshot_times)</rosparam>

@@ -5,6 +5,8 @@
   <arg name="stop_after" default="0.0"/>
   <arg name="real_time_factor" default="0.0"/>
   <arg name="lockstep" default="0.0"/>
+  <!-- s of wall time the sim in lockstep waits for its driver's ready message; "": config/sim.yaml's -->
+  <arg name="lockstep_start_timeout" default=""/>
   <arg name="launch_prefix" default=""/>
   <arg name="ground_truth_dir" default=""/>
   <arg name="stats_file" default=""/>
@@ -29,6 +31,8 @@
     <param name="stop_after" value="$(arg stop_after)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
     <param name="lockstep" value="$(arg lockstep)"/>
+    <param if="$(eval lockstep_start_timeout != '')" name="lockstep_start_timeout" type="double"
+           value="$(arg lockstep_start_timeout)"/>
     <param name="ground_truth_dir" value="$(arg ground_truth_dir)"/>
     <param name="stats_file" value="$(arg stats_file)"/>
     <param name="bag" value="$(arg bag)"/>

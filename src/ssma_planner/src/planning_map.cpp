@@ -79,6 +79,11 @@ void PlanningMap::paste(const GridGeometry& w, const std::vector<T>& src, std::v
 
 void PlanningMap::pasteCosts(const GridGeometry& w, const std::vector<int8_t>& cost) { paste(w, cost, &cost_, "costs"); }
 void PlanningMap::clearCosts() { std::fill(cost_.begin(), cost_.end(), int8_t(-1)); }
+void PlanningMap::replaceCosts(const GridGeometry& w, const std::vector<int8_t>& cost) {
+  std::vector<int8_t> next(cost_.size(), int8_t(-1));
+  if (w.size() > 0) paste(w, cost, &next, "costs");  // throws before anything changes
+  cost_.swap(next);
+}
 void PlanningMap::pasteObstacles(const GridGeometry& w, const std::vector<uint8_t>& o) {
   paste(w, o, &obstacle_, "obstacles");
 }

@@ -41,8 +41,13 @@ from ssma_eval.paths import repo_root
 from ssma_eval.run_env import free_port, ros_environment
 
 ARMS = {"aware": "costmap", "unaware": "none", "oracle": "ground_truth"}
-#: the aware arm's sim runs at real time: ssl_node and map_node are not in the lockstep (the
-#: planner waits for no costmap), and an unthrottled sim outruns them (frames dropped)
+#: the aware arm's models: ``frozen`` (the default): visual_node segments every frame with the
+#: self-supervised head as the ssl stage left it, map_node takes its inputs in stamp order and
+#: the planner waits for each tick's costmap: the sim runs as fast as that chain keeps up and a
+#: run repeats exactly; ``online``: ssl_node goes on training the head while driving, beside the
+#: sim (not in its lockstep), so the sim runs at real time and runs differ
+AWARE_MODELS = ("frozen", "online")
+#: the online aware arm's sim runs at real time: an unthrottled sim outruns ssl_node and map_node
 AWARE_REAL_TIME_FACTOR = 1.0
 
 
@@ -57,13 +62,14 @@ class NavigateConfig:
     lockstep: float = 0.1  #: s, the planner's 10 Hz
     #: s of wall time the planner holds the sim at its first idle tick for the next reset and goal
     #: (planner.yaml idle_hold): they then happen at the same ticks every run
-    idle_hold: float = 30.0
+    idle_hold: float = 20.0  # below the sim's lockstep_timeout (config/sim.yaml, 30 s)
     #: s of wall time the clock must stand still before the sim counts as held
     held_after: float = 0.3
     startup_timeout: float = 180.0  #: s of wall time for roslaunch and the world
     lstm: str = ""
     extractor: str = ""
     head: str = ""
+    model: str = "frozen"  #: the aware arm's (AWARE_MODELS)
     #: s of sim time of an rviz snapshot (config/rviz/navigate.rviz) into out/snapshots; 0: none
     snapshot_time: float = 0.0
     #: the sim's real-time factor while rviz is up (it cannot keep up with an unthrottled sim)
@@ -106,6 +112,7 @@ def launch_command(root: pathlib.Path, port: int, out: pathlib.Path, config: Nav
         cmd.append(f"heights_dir:={out / 'ground_truth'}")
     if config.arm == "aware":
         cmd += [f"lstm:={config.lstm}", f"extractor:={config.extractor}", f"head:={config.head}"]
+        cmd.append(f"model:={config.model}")
     return cmd
 
 
@@ -409,6 +416,7 @@ def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> t
     record = {
         "arm": config.arm,
         "costs": ARMS[config.arm],
+        "model": config.model if config.arm == "aware" else None,
         "obstacles": "ground_truth",
         "heights": "ground_truth" if config.arm == "oracle" else "pitch while driving",
         "world_seed": config.seed,
@@ -440,12 +448,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--real-time-factor",
         type=float,
-        help=f"0: as fast as it runs (default: {d.real_time_factor:g}; aware arm {AWARE_REAL_TIME_FACTOR:g}, "
-        "its camera chain does not wait for the sim)",
+        help=f"0: as fast as it runs (default: {d.real_time_factor:g}; the online aware arm "
+        f"{AWARE_REAL_TIME_FACTOR:g}: its camera chain does not keep the sim's lockstep)",
     )
     parser.add_argument("--lstm", default="", help="aware arm: ssma train-lstm checkpoint.pt")
     parser.add_argument("--extractor", default="", help="aware arm: ssma train-cnn checkpoint.pt")
     parser.add_argument("--head", default="", help="aware arm: ssma train-ssl checkpoint.pt (copied into --out)")
+    parser.add_argument(
+        "--model",
+        choices=AWARE_MODELS,
+        default=NavigateConfig.model,
+        help="aware arm: frozen (the head as trained, the sim in lockstep with the camera chain: runs repeat "
+        "exactly) or online (ssl_node goes on training, at real time: runs differ); default %(default)s",
+    )
     parser.add_argument(
         "--snapshot-time", type=float, default=0.0, help="s of sim time of an rviz snapshot into OUT/snapshots"
     )
@@ -475,11 +490,16 @@ def main_config(args: argparse.Namespace) -> NavigateConfig:
         real_time_factor=(
             args.real_time_factor
             if args.real_time_factor is not None
-            else (AWARE_REAL_TIME_FACTOR if args.arm == "aware" else NavigateConfig.real_time_factor)
+            else (
+                AWARE_REAL_TIME_FACTOR
+                if args.arm == "aware" and args.model == "online"
+                else NavigateConfig.real_time_factor
+            )
         ),
         lstm=str(pathlib.Path(args.lstm).resolve()) if args.lstm else "",
         extractor=str(pathlib.Path(args.extractor).resolve()) if args.extractor else "",
         head=head,
+        model=args.model,
         snapshot_time=max(0.0, args.snapshot_time),
     )
 

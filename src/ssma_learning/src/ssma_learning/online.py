@@ -118,9 +118,34 @@ class OnlineEstimator:
             state={**{f: state[:, i] for i, f in enumerate(STATE_FIELDS)}, "wheel_rpm": state[:, -4:]},
         )
 
-    def estimate(self) -> Estimate | None:
-        """The classification of the newest full window, or None while too few samples are buffered."""
+    def first_imu_at_or_after(self, t: float) -> float:
+        """The stamp of the first buffered IMU sample at or after ``t`` (the newest if none is)."""
+        for stamp, _ in self._imu:
+            if stamp >= t - 1e-9:
+                return stamp
+        return self._imu[-1][0] if self._imu else t
+
+    def _arrays_until(self, end: float) -> SimArrays | None:
         arrays = self._arrays()
+        if arrays is None:
+            return None
+        n_imu = int(np.searchsorted(arrays.t_imu, end + 1e-9, side="right"))
+        n_state = min(len(arrays.t_state), int(np.searchsorted(arrays.t_state, end - 1e-9, side="left")) + 1)
+        if n_imu < 2 or n_state < 2:
+            return None
+        return SimArrays(
+            t_imu=arrays.t_imu[:n_imu],
+            imu={k: v[:n_imu] for k, v in arrays.imu.items()},
+            t_state=arrays.t_state[:n_state],
+            state={k: v[:n_state] for k, v in arrays.state.items()},
+        )
+
+    def estimate(self, end: float | None = None) -> Estimate | None:
+        """The classification of the newest full window (with ``end``: of the window that ends at
+        the newest IMU sample up to ``end``, with the state samples up to the first at or after it,
+        whatever has come since: the same estimate however the two streams interleave), or None
+        while too few samples are buffered."""
+        arrays = self._arrays() if end is None else self._arrays_until(end)
         window = self.classifier.window
         length_s = window / self.config.rate
         if arrays is None or arrays.t_imu[-1] - arrays.t_imu[0] < length_s - 1.5 / self.config.rate:

@@ -59,20 +59,24 @@ MapNode::MapNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) : tf_listener_(tf_bu
     geometry_.y_min = cfg_.visual_y_min, geometry_.ground_z = cfg_.visual_ground_z;
   }
   last_now_ = ros::Time::now();
-  grid_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/grid", 1, true);
-  cost_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/costmap", 1, true);
+  // ordered: every boundary's grid reaches a consumer that waits for it (planner_node's costmap_sync)
+  const uint32_t grid_queue = cfg_.ordered ? 50 : 1;
+  grid_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/grid", grid_queue, true);
+  cost_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("mobility/costmap", grid_queue, true);
   marker_pub_ = nh.advertise<visualization_msgs::MarkerArray>("mobility/markers", 1, true);
   diag_pub_ = nh.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   if (cfg_.acknowledge) ack_pub_ = pnh.advertise<std_msgs::UInt64>("inputs_processed", 100);
-  proprio_sub_ = nh.subscribe("mobility/proprio", 50, &MapNode::onProprio, this);
-  visual_sub_ = nh.subscribe("mobility/visual_probs", 5, &MapNode::onVisual, this);
+  proprio_sub_ = nh.subscribe("mobility/proprio", cfg_.ordered ? 500 : 50, &MapNode::onProprio, this);
+  // Ordered, nothing may be lost: the queues hold what a slow map_node has not read yet.
+  visual_sub_ = nh.subscribe("mobility/visual_probs", cfg_.ordered ? 200 : 5, &MapNode::onVisual, this);
   cloud_sub_ = nh.subscribe("vo/points", 5, &MapNode::onCloud, this);
   geometry_sub_ = nh.subscribe("mobility/visual_geometry", 5, &MapNode::onVisualGeometry, this);
   save_srv_ = pnh.advertiseService("save_map", &MapNode::onSave, this);
   clear_srv_ = pnh.advertiseService("clear_map", &MapNode::onClear, this);
-  publish_timer_ = nh.createTimer(ros::Duration(1.0 / cfg_.publish_rate), [this](const ros::TimerEvent&) {
-    publishProducts(false);
-  });
+  if (!cfg_.ordered)  // ordered: the grids go out at the inputs' period boundaries (drainOrdered)
+    publish_timer_ = nh.createTimer(ros::Duration(1.0 / cfg_.publish_rate), [this](const ros::TimerEvent&) {
+      publishProducts(false);
+    });
   diag_timer_ = nh.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) { publishDiagnostics(); });
   if (cfg_.autosave_period > 0)
     autosave_timer_ =
@@ -94,7 +98,7 @@ ros::Time MapNode::now() {
 
 bool MapNode::stampOk(const ros::Time& stamp, InputCount* count, const char* input) {
   const double age = (now() - stamp).toSec();
-  if (age > cfg_.max_stamp_age) {
+  if (age > cfg_.max_stamp_age && !cfg_.ordered) {  // ordered: an input waits for the other stream
     ++count->stale;
     ROS_WARN_THROTTLE(5.0, "map: %s skipped: stamped %.3f s, %.3f s before ROS time (max_stamp_age %.3g s)", input,
                       stamp.toSec(), age, cfg_.max_stamp_age);
@@ -136,6 +140,76 @@ MapNode::Acknowledge::~Acknowledge() {
 }
 
 void MapNode::onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg) {
+  if (!cfg_.ordered) return addProprio(msg);
+  // A window that began before the clear felt the ground before it (a reset vehicle's old place).
+  const double window = std::max(0.0, static_cast<double>(msg->window_end - msg->window_start));
+  if (msg->header.stamp.toSec() - window <= cleared_at_.toSec()) {
+    ++dropped_before_clear_;
+    return;
+  }
+  if (msg->header.stamp < proprio_last_) {
+    ++out_of_order_;  // a stream that goes back in time would hold the merge: dropped
+    return;
+  }
+  proprio_last_ = msg->header.stamp;
+  proprio_queue_.push_back(msg);
+  drainOrdered();
+}
+
+void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
+  if (!cfg_.ordered) return addVisual(msg);
+  if (msg->header.stamp <= cleared_at_) {
+    ++dropped_before_clear_;
+    return;
+  }
+  if (msg->header.stamp < visual_last_) {
+    ++out_of_order_;
+    return;
+  }
+  visual_last_ = msg->header.stamp;
+  visual_queue_.push_back(msg);
+  drainOrdered();
+}
+
+void MapNode::drainOrdered() {
+  const ros::Time watermark = std::min(proprio_last_, visual_last_);
+  if (watermark.isZero()) return;  // one stream has not started yet
+  for (;;) {
+    const bool p = !proprio_queue_.empty() && proprio_queue_.front()->header.stamp <= watermark;
+    const bool v = !visual_queue_.empty() && visual_queue_.front()->header.stamp <= watermark;
+    if (!p && !v) break;
+    // The older first; at the same stamp the proprioceptive estimate.
+    const bool take_p = p && (!v || proprio_queue_.front()->header.stamp <= visual_queue_.front()->header.stamp);
+    const ros::Time stamp = take_p ? proprio_queue_.front()->header.stamp : visual_queue_.front()->header.stamp;
+    if (next_boundary_.isZero()) {
+      const double period = 1.0 / cfg_.publish_rate;
+      next_boundary_ = ros::Time(std::ceil(stamp.toSec() / period - 1e-9) * period);
+    }
+    if (next_boundary_ < stamp) publishBoundaries(stamp - ros::Duration(1e-9));
+    if (take_p) {
+      addProprio(proprio_queue_.front());
+      proprio_queue_.pop_front();
+    } else {
+      addVisual(visual_queue_.front());
+      visual_queue_.pop_front();
+    }
+  }
+  publishBoundaries(watermark);
+}
+
+void MapNode::publishBoundaries(const ros::Time& upto) {
+  if (next_boundary_.isZero()) return;
+  const ros::Duration period(1.0 / cfg_.publish_rate);
+  while (next_boundary_ <= upto) {
+    stamp_override_ = next_boundary_;
+    grid_dirty_ = true;  // every boundary, changed or not: a consumer waits for its stamp
+    publishProducts(true);
+    stamp_override_ = ros::Time();
+    next_boundary_ += period;
+  }
+}
+
+void MapNode::addProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg) {
   const Acknowledge ack{this};
   ++proprio_.received;
   if (msg->header.frame_id.empty()) {
@@ -162,7 +236,7 @@ void MapNode::onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg) {
   grid_dirty_ = markers_dirty_ = unsaved_ = true;
 }
 
-void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
+void MapNode::addVisual(const sensor_msgs::Image::ConstPtr& msg) {
   const Acknowledge ack{this};
   ++visual_.received;
   const size_t row_bytes = static_cast<size_t>(msg->width) * 3 * sizeof(float);

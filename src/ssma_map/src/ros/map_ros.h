@@ -39,6 +39,7 @@
 #include <tf2_ros/transform_listener.h>
 
 #include <Eigen/Geometry>
+#include <deque>
 #include <string>
 
 #include "map_ros_config.h"
@@ -76,6 +77,12 @@ class MapNode {
 
   void onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg);
   void onVisual(const sensor_msgs::Image::ConstPtr& msg);
+  void addProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg);
+  void addVisual(const sensor_msgs::Image::ConstPtr& msg);
+  /// NodeConfig::ordered: the inputs both streams have passed, in stamp order, and the grids of
+  /// each period boundary once every input up to it is in.
+  void drainOrdered();
+  void publishBoundaries(const ros::Time& upto);
   void onVisualGeometry(const nav_msgs::MapMetaData::ConstPtr& msg);
   void onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg);
   bool onSave(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
@@ -121,6 +128,14 @@ class MapNode {
   bool grid_dirty_ = false;     //!< the map changed since the grids were last published
   bool markers_dirty_ = false;  //!< ... since the markers were
   std::vector<uint8_t> scratch_;
+  // NodeConfig::ordered
+  std::deque<ssma_msgs::MobilityEstimate::ConstPtr> proprio_queue_;
+  std::deque<sensor_msgs::Image::ConstPtr> visual_queue_;
+  ros::Time proprio_last_, visual_last_;  //!< the newest stamp received of each stream
+  ros::Time next_boundary_;               //!< the next grid stamp (zero: from the first input)
+  ros::Time cleared_at_;                  //!< inputs stamped up to here are dropped (~clear_map)
+  uint64_t dropped_before_clear_ = 0, out_of_order_ = 0;
+  ros::Time stamp_override_;  //!< the stamp of the grids published now (zero: ROS time)
 };
 
 }  // namespace ssma_map

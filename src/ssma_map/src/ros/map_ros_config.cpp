@@ -7,7 +7,7 @@ namespace ssma_map {
 const std::set<std::string>& nodeConfigKeys() {
   static const std::set<std::string> keys = {
       "map_frame",       "publish_rate",  "tf_timeout",     "sensor_frame", "map_path", "load_path",  "resume",
-      "autosave_period", "max_stamp_age", "max_stamp_lead", "visual",       "markers",  "acknowledge"};
+      "autosave_period", "max_stamp_age", "max_stamp_lead", "visual",       "markers",  "acknowledge", "ordered"};
   return keys;
 }
 
@@ -25,6 +25,7 @@ NodeConfig loadNodeConfig(const YAML::Node& root, std::vector<ConfigOverride>* o
   top.number("max_stamp_age", &c.max_stamp_age, 1e-3, 1e6);
   top.number("max_stamp_lead", &c.max_stamp_lead, 1e-3, 1e6);
   top.boolean("acknowledge", &c.acknowledge);
+  top.boolean("ordered", &c.ordered);
   const YAML::Node visual = root.IsMap() ? root["visual"] : YAML::Node();
   YamlReader v = top.sub("visual");
   if (visual.IsDefined() && !visual.IsNull()) {

@@ -37,6 +37,13 @@ struct NodeConfig {
   /// after every input, so that a player in lockstep (ssma map-eval) sends the next one only
   /// once this one is in the map: the map then does not depend on the machine's timing.
   bool acknowledge = false;
+  /// Inputs in stamp order, for a simulator in lockstep (ssma navigate's aware arm): the
+  /// proprioceptive and visual inputs wait until both streams have passed their stamp and go
+  /// into the map in stamp order; the grids are published for each multiple of
+  /// 1/publish_rate s of stamp once every input up to it is in, stamped with it (not on a
+  /// timer), so that what a consumer sees at a stamp does not depend on the machine's timing.
+  /// ~clear_map drops the inputs stamped up to the clock. Needs both streams.
+  bool ordered = false;
   /// Geometry of the visual input (sensor_msgs/Image 32FC3, see BevGrid) for BEVs that come
   /// without their own: the nodes that publish mobility/visual_probs publish the grid's
   /// geometry beside it (mobility/visual_geometry, latched nav_msgs/MapMetaData), which wins.

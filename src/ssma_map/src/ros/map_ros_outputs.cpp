@@ -61,7 +61,7 @@ void MapNode::publishProducts(bool always) {
     const GridSpec spec = map_.exploredGridSpec();
     const ClassGrid classes = map_.classGrid(spec);
     nav_msgs::OccupancyGrid m;
-    m.header.stamp = ros::Time::now();
+    m.header.stamp = stamp_override_.isZero() ? ros::Time::now() : stamp_override_;
     m.header.frame_id = cfg_.map_frame;
     m.info.map_load_time = m.header.stamp;
     m.info.resolution = static_cast<float>(spec.resolution);
@@ -159,6 +159,11 @@ void MapNode::publishDiagnostics() {
   s.values.push_back(kv("skipped stale stamp", all.stale));
   s.values.push_back(kv("skipped future stamp", all.future));
   s.values.push_back(kv("time jumped back", time_jumps_));
+  if (cfg_.ordered) {
+    s.values.push_back(kv("ordered: dropped before a clear", dropped_before_clear_));
+    s.values.push_back(kv("ordered: dropped out of order", out_of_order_));
+    s.values.push_back(kv("ordered: waiting", proprio_queue_.size() + visual_queue_.size()));
+  }
   s.values.push_back(kv("max stamp age s", cfg_.max_stamp_age));
   s.values.push_back(kv("max stamp lead s", cfg_.max_stamp_lead));
   s.values.push_back(kv("autosaves", autosaves_));
@@ -215,6 +220,12 @@ bool MapNode::onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& r
 }
 
 bool MapNode::onClear(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  if (cfg_.ordered) {  // what was stamped before the clear never enters the new map
+    cleared_at_ = now();
+    dropped_before_clear_ += proprio_queue_.size() + visual_queue_.size();
+    proprio_queue_.clear();
+    visual_queue_.clear();
+  }
   map_.clear();
   unsaved_ = true;    // an autosave then holds the empty map, which a respawned node resumes
   grid_dirty_ = markers_dirty_ = true;

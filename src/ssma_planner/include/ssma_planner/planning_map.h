@@ -43,6 +43,10 @@ class PlanningMap {
   void pasteCosts(const GridGeometry& window, const std::vector<int8_t>& cost);
   /// Every cell unexplored again.
   void clearCosts();
+  /// The costs are `cost` in `window` and unknown elsewhere (a costmap that holds the whole
+  /// explored area; an empty window: all unknown). std::invalid_argument, and nothing changes,
+  /// when the window does not fit the lattice.
+  void replaceCosts(const GridGeometry& window, const std::vector<int8_t>& cost);
   /// The obstacle mask (1 lethal), laid out like pasteCosts' window (replaces what was there).
   void pasteObstacles(const GridGeometry& window, const std::vector<uint8_t>& obstacle);
   /// One obstacle cell (x, y in m) more.

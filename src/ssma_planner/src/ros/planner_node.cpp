@@ -13,7 +13,7 @@ int main(int argc, char** argv) {
     // No waiting for a valid /clock: a simulator in lockstep holds its clock at 0 until the
     // ready message start() sends.
     ssma_planner::PlannerNode node(nh, params);
-    node.start(60.0);
+    node.start(200.0);  // s of wall time: below navigate.launch's lockstep_start_timeout for the camera chain
     ros::spin();
   } catch (const ssma_planner::ConfigError& e) {
     ROS_FATAL("planner: invalid parameter %s/%s", pnh.getNamespace().c_str(), e.what());

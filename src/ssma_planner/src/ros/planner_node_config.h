@@ -49,6 +49,14 @@ struct PlannerNodeConfig {
   /// speed: an experiment's resets and goals happen at the same ticks every run), or when this
   /// time is up (then the sim runs on). 0: no hold.
   double idle_hold = 0.0;
+  /// costs: costmap, with the simulator in lockstep and map_node `ordered`: a tick t is served
+  /// only once a costmap stamped at or after t - costmap_sync has been pasted (map_node stamps
+  /// each with the period boundary it holds every input up to), so that the plan at a tick
+  /// sees the same map every run, however long the camera chain takes; after
+  /// costmap_sync_timeout s of wall time it is served anyway (counted). 0: no wait. At least
+  /// a costmap period plus the slower input stream's period.
+  double costmap_sync = 0.0;
+  double costmap_sync_timeout = 30.0;
   // The planner's lattice: cells centred on multiples of resolution from the centre (the
   // simulator's ground truth and map_node's grid anchor), covering size_x x size_y m.
   double resolution = 0.25;

@@ -2,6 +2,7 @@
 
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <geometry_msgs/TransformStamped.h>
+#include <ros/master.h>
 #include <std_msgs/Float32.h>
 #include <tf2/LinearMath/Matrix3x3.h>
 #include <tf2/LinearMath/Quaternion.h>
@@ -109,16 +110,25 @@ PlannerNode::PlannerNode(ros::NodeHandle& nh, const PlannerParams& params)
     }
   odom_sub_ = nh.subscribe(c.odom_topic, 1000, &PlannerNode::onOdom, this, ros::TransportHints().tcpNoDelay());
   terrain_sub_ = nh.subscribe("ground_truth/terrain", 1, &PlannerNode::onTerrain, this);
-  if (c.costs == CostSource::kCostmap) costmap_sub_ = nh.subscribe("mobility/costmap", 2, &PlannerNode::onCostmap, this);
+  if (c.costs == CostSource::kCostmap)  // costmap_sync: every costmap is some tick's, none may be lost
+    costmap_sub_ = nh.subscribe("mobility/costmap", c.costmap_sync > 0 ? 50 : 2, &PlannerNode::onCostmap, this);
   goal_sub_ = nh.subscribe("move_base_simple/goal", 10, &PlannerNode::onSimpleGoal, this);
   action_ = std::make_unique<ActionServer>(nh, "move_base", false);
   action_->registerGoalCallback([this] { onActionGoal(); });
   action_->registerPreemptCallback([this] { onActionPreempt(); });
   action_->start();
-  if (c.idle_hold > 0 && lockstep_)
+  sync_ = lockstep_ && c.costs == CostSource::kCostmap && c.costmap_sync > 0;
+  if ((c.idle_hold > 0 && lockstep_) || sync_)
     hold_timer_ = nh.createWallTimer(ros::WallDuration(0.05), [this](const ros::WallTimerEvent&) {
       if (!held_ticks_.empty() && (ros::WallTime::now() - held_since_).toSec() > params_.node.idle_hold)
         releaseHold("no goal within idle_hold");
+      if (!sync_ticks_.empty() && (ros::WallTime::now() - sync_since_).toSec() > params_.node.costmap_sync_timeout) {
+        ++counts_["costmap_sync_timeouts"];
+        ROS_WARN("planner: no costmap stamped %.2f s or later within costmap_sync_timeout: serving %zu tick(s) "
+                 "without it (this run will not repeat exactly)",
+                 sync_ticks_.front().first.toSec() - params_.node.costmap_sync, sync_ticks_.size());
+        serveSyncTicks(true);
+      }
     });
   ROS_INFO("planner: costs %s, obstacles %s, %dx%d cells of %.2f m, %d tilt passes, control every %.3f s",
            toString(c.costs).c_str(), c.obstacles.c_str(), map_.geometry().width, map_.geometry().height,
@@ -126,11 +136,28 @@ PlannerNode::PlannerNode(ros::NodeHandle& nh, const PlannerParams& params)
 }
 
 void PlannerNode::start(double timeout) {
+  // costmap_sync: the sim starts once the camera and proprioceptive nodes are up (their
+  // publishers stand for them: each subscribes as it advertises; map_node waits for the clock).
+  // What they lose before then is stamped before the first goal's reset, which clears the map.
+  const std::vector<std::string> chain_topics = {nh_.resolveName("mobility/proprio"),
+                                                 nh_.resolveName("mobility/visual_probs")};
+  auto chain_up = [&] {
+    ros::master::V_TopicInfo topics;
+    if (!ros::master::getTopics(topics)) return false;
+    size_t found = 0;
+    for (const auto& name : chain_topics)
+      for (const auto& t : topics) found += t.name == name ? 1 : 0;
+    return found == chain_topics.size();  // map_node itself waits for the clock to start
+  };
+  bool chain = !sync_;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout);
   while (ros::ok() && std::chrono::steady_clock::now() < deadline) {
-    if (cmd_pub_.getNumSubscribers() > 0 && odom_sub_.getNumPublishers() > 0) break;
+    chain = chain || chain_up();
+    if (cmd_pub_.getNumSubscribers() > 0 && odom_sub_.getNumPublishers() > 0 && chain) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
+  if (!chain) ROS_WARN("planner: the perception chain (mobility/proprio, mobility/visual_probs) "
+                       "is not up after %.0f s: starting without it (this run will not repeat exactly)", timeout);
   publishCommand(ros::Time(), ssma_msgs::DriveCommand::SPEED, 0.0, 0.0, 0.0, 0);
 }
 
@@ -173,13 +200,22 @@ void PlannerNode::onCostmap(const nav_msgs::OccupancyGrid::ConstPtr& msg) {
                       params_.node.map_frame.c_str());
     return;
   }
-  const GridGeometry w = geometryOf(*msg);
-  if (msg->data.size() != w.size()) {
+  if (msg->data.size() != geometryOf(*msg).size()) {
     ++counts_["dropped_bad_costmap"];
     return;
   }
+  if (!sync_) return applyCostmap(*msg, ros::Time::now());
+  // costmap_sync: it waits for the tick it belongs to (serveSyncTicks).
+  pending_costmaps_.push_back(msg);
+  costmap_stamp_ = std::max(costmap_stamp_, msg->header.stamp);
+  serveSyncTicks(false);
+}
+
+void PlannerNode::applyCostmap(const nav_msgs::OccupancyGrid& msg, const ros::Time& received) {
   try {
-    if (w.size() > 0) map_.pasteCosts(w, msg->data);
+    // map_node's costmap is its whole explored area: what is outside it is unknown (an empty
+    // one: the map was cleared, e.g. at a new goal of ssma navigate).
+    map_.replaceCosts(geometryOf(msg), msg.data);
   } catch (const std::invalid_argument& e) {
     ++counts_["dropped_bad_costmap"];
     ROS_WARN_THROTTLE(10, "planner: mobility/costmap: %s: dropped", e.what());
@@ -187,7 +223,32 @@ void PlannerNode::onCostmap(const nav_msgs::OccupancyGrid::ConstPtr& msg) {
   }
   map_dirty_ = true;
   have_costmap_ = true;
-  last_costmap_ = ros::Time::now();
+  last_costmap_ = received;
+}
+
+void PlannerNode::applyPendingCostmaps(double upto) {
+  // Each costmap holds the whole map: the newest stamped up to `upto` is the map of the tick
+  // (of equal stamps the later: a clear's empty one), whatever else has come since.
+  nav_msgs::OccupancyGrid::ConstPtr newest;
+  std::deque<nav_msgs::OccupancyGrid::ConstPtr> later;
+  for (const auto& m : pending_costmaps_) {
+    if (m->header.stamp.toSec() > upto) later.push_back(m);
+    else if (!newest || m->header.stamp >= newest->header.stamp) newest = m;
+  }
+  pending_costmaps_.swap(later);
+  if (newest) applyCostmap(*newest, newest->header.stamp);
+}
+
+void PlannerNode::serveSyncTicks(bool all) {
+  const double lag = params_.node.costmap_sync;  // seconds: a tick minus it may be before 0
+  size_t n = 0;
+  while (n < sync_ticks_.size() && (all || sync_ticks_[n].first.toSec() - lag <= costmap_stamp_.toSec())) {
+    applyPendingCostmaps(sync_ticks_[n].first.toSec() - lag);
+    tick(sync_ticks_[n].first, sync_ticks_[n].second.get());
+    ++n;
+  }
+  sync_ticks_.erase(sync_ticks_.begin(), sync_ticks_.begin() + static_cast<long>(n));
+  if (!sync_ticks_.empty() && n > 0) sync_since_ = ros::WallTime::now();
 }
 
 std::string PlannerNode::setGoal(const geometry_msgs::PoseStamped& in, bool from_action) {
@@ -300,7 +361,15 @@ void PlannerNode::onOdom(const nav_msgs::Odometry::ConstPtr& msg) {
   }
   const bool ok = finite(msg->pose.pose) && std::isfinite(msg->twist.twist.linear.x);
   if (!ok) ++counts_["dropped_nan_odometry"];
-  for (double t : due) tick(ros::Time(t), ok ? msg.get() : nullptr);
+  for (double t : due) {
+    if (sync_) {  // served once its costmap is in (serveSyncTicks)
+      if (sync_ticks_.empty()) sync_since_ = ros::WallTime::now();
+      sync_ticks_.emplace_back(ros::Time(t), ok ? msg : nav_msgs::Odometry::ConstPtr());
+      continue;
+    }
+    tick(ros::Time(t), ok ? msg.get() : nullptr);
+  }
+  if (sync_) serveSyncTicks(false);
 }
 
 void PlannerNode::hold(const ros::Time& t, const std::string& why) {
@@ -366,7 +435,8 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
   if (!loadHeights()) return hold(t, "waiting for the ground heights of " + params_.node.heights_dir);
   if (c.costs == CostSource::kCostmap) {
     if (!have_costmap_) return hold(t, "waiting for the first mobility/costmap");
-    const double age = (ros::Time::now() - last_costmap_).toSec();
+    // costmap_sync: its stamp against the tick (the same every run); else its arrival, against ROS time.
+    const double age = ((sync_ ? t : ros::Time::now()) - last_costmap_).toSec();
     if (age > c.costmap_timeout) {
       ++counts_["stale_costmap_ticks"];
       return hold(t, fmt("costmap stale: the last one is %.1f s old", age));

@@ -32,6 +32,7 @@
 #include <nav_msgs/Odometry.h>
 #include <nav_msgs/Path.h>
 
+#include <deque>
 #include <map>
 #include <memory>
 #include <optional>
@@ -129,6 +130,18 @@ class PlannerNode {
   ros::WallTime held_since_;
   ros::WallTimer hold_timer_;
   ros::Time last_tick_;                //!< the latest tick served
+  // PlannerNodeConfig::costmap_sync: ticks waiting for their costmap, with their odometry
+  bool sync_ = false;
+  std::vector<std::pair<ros::Time, nav_msgs::Odometry::ConstPtr>> sync_ticks_;
+  ros::WallTime sync_since_;
+  ros::Time costmap_stamp_;  //!< the newest pasted costmap's stamp
+  std::deque<nav_msgs::OccupancyGrid::ConstPtr> pending_costmaps_;  //!< not yet a tick's
+  /// Serves the waiting ticks whose costmap is in (all of them with `all`).
+  void serveSyncTicks(bool all);
+  /// The newest pending costmap stamped up to `upto` becomes the map; older ones are dropped.
+  void applyPendingCostmaps(double upto);
+  /// The costmap `msg` (received at `received`) becomes the map's costs.
+  void applyCostmap(const nav_msgs::OccupancyGrid& msg, const ros::Time& received);
   std::optional<Goal> goal_;
   std::vector<Pose2> path_;
   size_t path_index_ = 0;

@@ -61,8 +61,10 @@ SimNode::SimNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
   imu_pub_ = nh.advertise<sensor_msgs::Imu>("imu/data", 2000);
   state_pub_ = nh.advertise<ssma_msgs::VehicleState>("vehicle/state", 1000);
   gps_pub_ = nh.advertise<sensor_msgs::NavSatFix>("gps/fix", 100);
-  image_pub_ = nh.advertise<sensor_msgs::Image>("camera/image_raw", 20);
-  info_pub_ = nh.advertise<sensor_msgs::CameraInfo>("camera/camera_info", 20);
+  // 100 frames (10 s at 10 Hz, 23 MB at 320x240): a subscriber in lockstep with the sim (ssma
+  // navigate's camera chain) may be that far behind, and must lose none.
+  image_pub_ = nh.advertise<sensor_msgs::Image>("camera/image_raw", 100);
+  info_pub_ = nh.advertise<sensor_msgs::CameraInfo>("camera/camera_info", 100);
   odom_pub_ = nh.advertise<nav_msgs::Odometry>("ground_truth/odom", 1000);
   terrain_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("ground_truth/terrain", 1, true);
   terrain_type_pub_ = nh.advertise<nav_msgs::OccupancyGrid>("ground_truth/terrain_type", 1, true);

@@ -111,15 +111,20 @@ class CameraSegmenter:
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.bev_pub = rospy.Publisher("mobility/bev", Image, queue_size=2)
         self.class_pub = rospy.Publisher("mobility/visual", Image, queue_size=2)
-        self.prob_pub = rospy.Publisher("mobility/visual_probs", Image, queue_size=2)
+        # what map_node takes: 100 (20 MB of 128x128 BEVs) so that a map in stamp order loses none
+        self.prob_pub = rospy.Publisher("mobility/visual_probs", Image, queue_size=100)
         self.diag_pub = rospy.Publisher("diagnostics", DiagnosticArray, queue_size=2)
         self.geometry_pub = rospy.Publisher("mobility/visual_geometry", MapMetaData, queue_size=1, latch=True)
         self.geometry_pub.publish(visual_geometry_msg(config, ground_z, rospy.Time.now()))
 
-    def _subscribe_camera(self) -> None:
-        self.info_sub = rospy.Subscriber("camera/camera_info", CameraInfo, self.on_info, queue_size=1)
-        # queue_size 1: when inference falls behind, the newest frame wins over a growing backlog.
-        self.image_sub = rospy.Subscriber("camera/image_raw", Image, self.on_image, queue_size=1, buff_size=2**24)
+    def _subscribe_camera(self, queue: int = 1) -> None:
+        """``queue``: images held while one is segmented. 1: when inference falls behind, the newest
+        frame wins over a growing backlog (a live camera); more: none is lost, for a simulator in
+        lockstep whose map waits for every frame (ssma navigate's aware arm)."""
+        self.info_sub = rospy.Subscriber("camera/camera_info", CameraInfo, self.on_info, queue_size=queue)
+        self.image_sub = rospy.Subscriber(
+            "camera/image_raw", Image, self.on_image, queue_size=queue, buff_size=2**24 * min(queue, 8)
+        )
 
     def on_info(self, info: CameraInfo) -> None:
         key = (tuple(info.K), info.width, info.height, info.header.frame_id)

@@ -59,10 +59,6 @@ def _stamp_limits() -> StampLimits:
     return StampLimits(**values)
 
 
-#: s: /vehicle/state (50 Hz) counts as caught up with the IMU when at most this far behind it.
-STATE_PERIOD_TOLERANCE = 0.025
-
-
 class ProprioNode:
     def __init__(self):
         checkpoint = _param("~checkpoint", "", str)
@@ -91,7 +87,8 @@ class ProprioNode:
         self.state_gaps = collections.deque(maxlen=16)  # (from, to) s: /vehicle/state silent > max_gap
         self.tf = tf2_ros.Buffer(cache_time=rospy.Duration(30.0))
         self.tf_listener = tf2_ros.TransformListener(self.tf)
-        self.est_pub = rospy.Publisher("mobility/proprio", MobilityEstimate, queue_size=10)
+        # 10 s of estimates: a map in stamp order (map_node's ordered) waits for the camera's too
+        self.est_pub = rospy.Publisher("mobility/proprio", MobilityEstimate, queue_size=100)
         self.event_pub = rospy.Publisher("mobility/go_nogo", GoNoGo, queue_size=10)
         self.diag_pub = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=5)
 
@@ -147,14 +144,15 @@ class ProprioNode:
         """The estimate and events once the IMU has passed the next multiple of 1 / ~rate and
         /vehicle/state has caught up with it (the two arrive on connections and threads of their
         own: under load one lags), or has been silent too long to wait for (under self.lock)."""
-        t = self.last_imu
-        if t < self.next_estimate:
+        if self.last_imu < self.next_estimate:
             return None
-        lag = t - self.last_state
-        if STATE_PERIOD_TOLERANCE < lag <= self.estimator.config.max_gap:
-            return None  # the state's callback calls again when it has caught up
+        # The window ends at the first IMU sample at or past the multiple (IMU samples that came
+        # since do not move it: the estimate does not depend on which callback asks).
+        t = self.estimator.first_imu_at_or_after(self.next_estimate)
+        if self.last_state < t and t - self.last_state <= self.estimator.config.max_gap:
+            return None  # the state's callback calls again when it has passed the window's end
         self.next_estimate = (math.floor(t * self.rate + 1e-6) + 1) / self.rate
-        return self._estimate()
+        return self._estimate(t)
 
     def _pose_at(self, stamp: float, tolerance: float, out) -> bool:
         """``out`` <- base_link in ~frame_id at ``stamp``, or the newest pose when it is at most
@@ -176,9 +174,9 @@ class ProprioNode:
         out.orientation = t.rotation
         return True
 
-    def _estimate(self):
-        """(estimate or None, Go/No-Go events) of the newest window (under self.lock)."""
-        est = self.estimator.estimate()
+    def _estimate(self, end: float):
+        """(estimate or None, Go/No-Go events) of the window ending at ``end`` (under self.lock)."""
+        est = self.estimator.estimate(end)
         if est is not None and est.stamp <= self.last_published:
             est = None  # no new samples since the last estimate: nothing new to say
         elif est is not None and not self._state_covers(est.window_start, est.stamp):

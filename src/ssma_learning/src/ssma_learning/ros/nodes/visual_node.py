@@ -33,7 +33,9 @@ Parameters: ``~checkpoint`` (required, from ``ssma train-cnn``); ``~bev/x_min``,
 base_link is at axle height);
 ``~base_frame`` (default base_link); ``~mirror_average`` (default true: the probabilities are
 the mean of the BEV's and of its mirror's, ``MobileNetSegmenter.probabilities``; false halves
-the inference time); ``~max_stamp_age``, ``~max_stamp_lead`` (s, ``StampLimits``).
+the inference time); ``~max_stamp_age``, ``~max_stamp_lead`` (s, ``StampLimits``);
+``~image_queue`` (default 1: the newest image only; more: every image of a simulator in
+lockstep is segmented, in order: ssma navigate's aware arm).
 
 The camera handling is ``camera.CameraSegmenter``'s (ssl_node's too).
 """
@@ -84,8 +86,11 @@ class VisualNode(CameraSegmenter):
                 config.resolution,
                 self.segmenter.bev.resolution,
             )
+        queue = rospy.get_param("~image_queue", 1)
+        if isinstance(queue, bool) or not isinstance(queue, int) or not 1 <= queue <= 1000:
+            raise ParamError(f"{rospy.resolve_name('~image_queue')} must be an integer in 1..1000, got {queue!r}")
         super().__init__(config, ground_z, base_frame, mirror, stamp_limits_from_params(), tf2_ros.Buffer())
-        self._subscribe_camera()
+        self._subscribe_camera(queue)
         # reset=True: a rospy timer without it dies when ROS time goes back (rosbag play --loop).
         self.diag_timer = rospy.Timer(rospy.Duration(1.0), self.publish_diagnostics, reset=True)
 
