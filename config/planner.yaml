@@ -24,6 +24,9 @@ backoff_speed: 0.5              # m/s
 heights_dir: ""                 # a sim ground-truth folder whose heights are known in advance (the oracle); "": none
 goal_settle: 1.0                # s at rest after a goal is accepted (the vehicle settles after a reset); its time counts after
 idle_hold: 0.0                  # s (wall) a sim in lockstep is held at the first idle tick until a goal comes (0: never)
+idle_hold_from: 0.0             # s of sim time before the first such hold
+costmap_sync: 0.0               # s: with costs costmap in lockstep, a tick waits for a costmap stamped tick - this (0: no wait)
+costmap_sync_timeout: 30.0      # s (wall) it waits at most
 grid:                           # the planner's lattice: the world (config/world.yaml), cells
   resolution: 0.25              # centred on multiples of resolution (map.yaml's grid anchor)
   size_x: 100.0
@@ -37,8 +40,8 @@ cost:
   unknown_class: medium         # class the vehicle model assumes on unexplored ground
   unaware_class: high           # ... everywhere, for the mobility-unaware planner
   unknown_cost: 20.0            # cost of an unexplored cell
-  weight: 20.0                  # extra cost a metre: weight x (cost / 100) ^ exponent
-  exponent: 3.0
+  weight: 200.0                 # extra cost a metre: weight x (cost / 100) ^ exponent (low 106, medium 0.8)
+  exponent: 6.0
 
 # ---- global planner (Hybrid A*) ---------------------------------------------------------
 global:

@@ -33,7 +33,10 @@
        the planner waits for the costmap of each tick (costmap_sync), so that the sim may run as
        fast as the chain keeps up and a run repeats exactly -->
   <arg name="model" default="online"/>
-  <arg name="costmap_sync" default="1.5"/>           <!-- s, model:=frozen: planner_node's costmap_sync -->
+  <!-- model:=frozen: Hz of stamp of map_node's costmaps and the planner's wait for them (s: at
+       least a costmap period plus the slower input's, 0.1 s) -->
+  <arg name="map_rate" default="5.0"/>
+  <arg name="costmap_sync" default="0.5"/>
   <arg name="required" default="true"/>
   <!-- rviz snapshots (config/rviz/navigate.rviz) at these sim times into out_dir/snapshots -->
   <arg name="snapshots" default="false"/>
@@ -49,6 +52,8 @@
     <!-- model:=frozen: the planner sends its ready message once the camera chain is up (three
          nodes loading torch: tens of seconds on a busy machine) -->
     <arg if="$(eval costs == 'costmap' and model == 'frozen')" name="lockstep_start_timeout" value="240.0"/>
+    <!-- a planner holding the sim for its next goal (idle_hold) is not a silent driver -->
+    <arg if="$(eval float(idle_hold) > 0)" name="lockstep_timeout" value="$(eval float(idle_hold) + 60.0)"/>
     <arg name="spawn" value="$(arg spawn)"/>
     <arg name="bag" value="$(arg bag)"/>
     <arg name="ground_truth_dir" value="$(arg ground_truth_dir)"/>
@@ -65,6 +70,7 @@
     <param name="costs" value="$(arg costs)"/>
     <param name="goal_timeout" type="double" value="$(arg goal_timeout)"/>
     <param name="idle_hold" type="double" value="$(arg idle_hold)"/>
+    <param name="idle_hold_from" type="double" value="3.0"/>  <!-- the camera chain's first window is full -->
     <param if="$(eval costs == 'costmap' and model == 'frozen')" name="costmap_sync" type="double"
            value="$(arg costmap_sync)"/>
     <param name="heights_dir" value="$(arg heights_dir)"/>
@@ -90,6 +96,7 @@
     <node pkg="ssma_map" type="map_node" name="map" output="screen">
       <rosparam command="load" file="$(dirname)/../config/map.yaml"/>
       <param name="ordered" value="true"/>
+      <param name="publish_rate" value="$(arg map_rate)"/>
     </node>
   </group>
 

@@ -7,6 +7,8 @@
   <arg name="lockstep" default="0.0"/>
   <!-- s of wall time the sim in lockstep waits for its driver's ready message; "": config/sim.yaml's -->
   <arg name="lockstep_start_timeout" default=""/>
+  <!-- s of wall time a tick waits for a silent driver; "": config/sim.yaml's -->
+  <arg name="lockstep_timeout" default=""/>
   <arg name="launch_prefix" default=""/>
   <arg name="ground_truth_dir" default=""/>
   <arg name="stats_file" default=""/>
@@ -33,6 +35,7 @@
     <param name="lockstep" value="$(arg lockstep)"/>
     <param if="$(eval lockstep_start_timeout != '')" name="lockstep_start_timeout" type="double"
            value="$(arg lockstep_start_timeout)"/>
+    <param if="$(eval lockstep_timeout != '')" name="lockstep_timeout" type="double" value="$(arg lockstep_timeout)"/>
     <param name="ground_truth_dir" value="$(arg ground_truth_dir)"/>
     <param name="stats_file" value="$(arg stats_file)"/>
     <param name="bag" value="$(arg bag)"/>

@@ -15,6 +15,7 @@ from move_base_msgs.msg import MoveBaseAction
 from nav_msgs.msg import Odometry
 from planner_helpers import goal
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Time
 
 from ssma_msgs.srv import ResetVehicle
 
@@ -30,6 +31,8 @@ class PlannerHoldTest(unittest.TestCase):
         cls.odom = []
         rospy.Subscriber("/clock", Clock, cls._on_clock, queue_size=10)
         rospy.Subscriber("/ground_truth/odom", Odometry, lambda m: cls.odom.append(m), queue_size=1000)
+        cls.held = []  # planner/idle_hold: the ticks held
+        rospy.Subscriber("/planner/idle_hold", Time, lambda m: cls.held.append(m.data.to_sec()), queue_size=10)
         cls.client = actionlib.SimpleActionClient("move_base", MoveBaseAction)
         assert cls.client.wait_for_server(rospy.Duration(60.0)), "no move_base action server"
         rospy.wait_for_service("/sim/reset_vehicle", 60.0)
@@ -51,8 +54,20 @@ class PlannerHoldTest(unittest.TestCase):
                 return last
         self.fail(f"the clock did not stand still for {still} s within {limit} s (at {self.clock:.2f} s)")
 
+    def held_tick(self, after, limit=60.0):
+        """The tick planner/idle_hold names, the first after ``after``."""
+        deadline = time.monotonic() + limit
+        while time.monotonic() < deadline:
+            ticks = [t for t in self.held if t > after + 1e-6]
+            if ticks:
+                return ticks[0]
+            time.sleep(0.02)
+        self.fail(f"no held tick after {after:.2f} s within {limit} s")
+
     def test_hold_reset_goal_hold(self):
+        tick = self.held_tick(0.0)
         held = self.held_clock()
+        self.assertAlmostEqual(held, tick + PERIOD, delta=1e-6, msg="the sim does not wait at the held tick's command")
         t = time.monotonic()
         r = self.reset(random=False, x=0.0, y=0.0, yaw=0.0, stamp=rospy.Time.from_sec(held - PERIOD))
         self.assertTrue(r.success, r.message)
@@ -79,8 +94,8 @@ class PlannerHoldTest(unittest.TestCase):
         self.assertLess(max(math.hypot(x, y) for x, y in settling), 0.1, "the vehicle drove while settling")
         self.assertGreater(max(math.hypot(x, y) for x, y in position(start, end)), 8.0)
         # After the goal, held again: at its first idle tick after the end.
-        again = self.held_clock()
-        self.assertAlmostEqual(again, end + 2 * PERIOD, delta=1e-6)
+        self.assertAlmostEqual(self.held_tick(end), end + PERIOD, delta=1e-6)
+        self.assertAlmostEqual(self.held_clock(), end + 2 * PERIOD, delta=1e-6)
 
 
 if __name__ == "__main__":

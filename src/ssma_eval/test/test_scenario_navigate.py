@@ -75,6 +75,8 @@ def test_track_is_thinned_and_keeps_its_ends():
     t = track_of(xy, 1.0)
     assert t[0] == [0.0, 0.0] and t[-1] == [10.0, 0.0] and len(t) == 11
     assert track_of(np.zeros((0, 2))) == []
+    teleported = np.concatenate([[[50.0, 50.0]], xy])  # where the last goal ended, then the reset
+    assert track_of(teleported, 1.0) == t
 
 
 def test_summary_pools_the_worlds_and_judges_the_targets(tmp_path):

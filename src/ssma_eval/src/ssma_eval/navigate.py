@@ -62,14 +62,14 @@ class NavigateConfig:
     lockstep: float = 0.1  #: s, the planner's 10 Hz
     #: s of wall time the planner holds the sim at its first idle tick for the next reset and goal
     #: (planner.yaml idle_hold): they then happen at the same ticks every run
-    idle_hold: float = 20.0  # below the sim's lockstep_timeout (config/sim.yaml, 30 s)
-    #: s of wall time the clock must stand still before the sim counts as held
-    held_after: float = 0.3
+    #: (navigate.launch lets the sim wait that long plus a minute: the driver is not silent)
+    idle_hold: float = 120.0
     startup_timeout: float = 180.0  #: s of wall time for roslaunch and the world
     lstm: str = ""
     extractor: str = ""
     head: str = ""
     model: str = "frozen"  #: the aware arm's (AWARE_MODELS)
+    planner_config: str = ""  #: "": config/planner.yaml
     #: s of sim time of an rviz snapshot (config/rviz/navigate.rviz) into out/snapshots; 0: none
     snapshot_time: float = 0.0
     #: the sim's real-time factor while rviz is up (it cannot keep up with an unthrottled sim)
@@ -106,6 +106,8 @@ def launch_command(root: pathlib.Path, port: int, out: pathlib.Path, config: Nav
         f"goal_timeout:={config.goal_timeout}",
         f"idle_hold:={config.idle_hold}",
     ]
+    if config.planner_config:
+        cmd.append(f"planner_config:={config.planner_config}")
     if config.snapshot_time > 0:
         cmd += ["snapshots:=true", f"snapshot_times:=[{config.snapshot_time}]", f"out_dir:={out}"]
     if config.arm == "oracle":  # the upper bound knows the ground's heights too
@@ -147,6 +149,10 @@ class Driver:
 
         rospy.init_node("ssma_navigate", disable_signals=True, disable_rosout=True)
         rospy.Subscriber("/clock", Clock, self._on_clock, queue_size=1)
+        from std_msgs.msg import Time
+
+        self._held = None
+        rospy.Subscriber("/planner/idle_hold", Time, self._on_held, queue_size=10)
         self._plans: list[list[tuple[float, float]]] = []
         rospy.Subscriber("/planner/global_plan", Path, self._on_plan, queue_size=10)
         self._costmap = None
@@ -191,27 +197,29 @@ class Driver:
         with self._lock:
             return self._sim_time
 
-    def wait_held(self, held_after: float, wall_limit: float) -> float | None:
-        """The sim time at which the planner holds the sim (its clock has stood still for
-        ``held_after`` s of wall time), or None when it did not within ``wall_limit`` s."""
+    def _on_held(self, msg) -> None:
+        with self._lock:
+            self._held = msg.data.to_sec()
+
+    def wait_held(self, after: float, wall_limit: float) -> float | None:
+        """The tick the planner holds the sim at (planner/idle_hold), the first after ``after``
+        s of sim time, or None when there is none within ``wall_limit`` s of wall time."""
         deadline = time.monotonic() + wall_limit
-        last, since = self.sim_time(), time.monotonic()
         while time.monotonic() < deadline:
+            with self._lock:
+                held = self._held
+            if held is not None and held > after + 1e-6:
+                return held
             time.sleep(0.02)
-            now = self.sim_time()
-            if now != last:
-                last, since = now, time.monotonic()
-            elif now > 0 and time.monotonic() - since >= held_after:
-                return now
         return None
 
-    def reset(self, pair: Pair, held_at: float | None, period: float) -> str:
-        """The vehicle to the pair's start: with the sim held at ``held_at`` (waiting for the
-        command of the tick a period before), stamped with that tick, so that it happens now,
-        at the same tick every run; otherwise at once."""
+    def reset(self, pair: Pair, held: float | None) -> str:
+        """The vehicle to the pair's start: stamped with the ``held`` tick (the sim waits for its
+        command, a period later), so that it happens now, at the same tick every run; without
+        one at once."""
         import rospy
 
-        stamp = rospy.Time() if held_at is None else rospy.Time.from_sec(max(0.0, held_at - period))
+        stamp = rospy.Time() if held is None else rospy.Time.from_sec(held)
         response = self._reset(random=False, x=pair.start_x, y=pair.start_y, yaw=pair.start_yaw, stamp=stamp)
         if not response.success:
             return response.message or "reset failed"
@@ -285,13 +293,18 @@ def save_costmap(msg, path: pathlib.Path) -> None:
     )
 
 
-def track_of(xy, spacing: float = 0.5) -> list[list[float]]:
+def track_of(xy, spacing: float = 0.5, jump: float = 1.0) -> list[list[float]]:
     """The positions of a drive thinned to one every ``spacing`` m (first and last kept), rounded
-    to cm: what the report draws."""
+    to cm, from after its last step longer than ``jump`` m (odometry comes at 50 Hz): what the
+    report draws."""
     import numpy as np
 
     if len(xy) == 0:
         return []
+    steps = np.hypot(*np.diff(xy, axis=0).T) if len(xy) > 1 else np.zeros(0)
+    jumps = np.flatnonzero(steps > jump)
+    if len(jumps):  # a reset's teleport (the sample before it is where the last goal ended)
+        xy = xy[jumps[-1] + 1 :]
     keep, last = [0], xy[0]
     for i in range(1, len(xy)):
         if np.hypot(*(xy[i] - last)) >= spacing:
@@ -389,13 +402,16 @@ def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> t
         )
         if len(pairs) < config.pairs.pairs:
             raise RuntimeError(f"only {len(pairs)} of {config.pairs.pairs} start-goal pairs in world {config.seed}")
+        ended = 0.0
         for i, pair in enumerate(pairs):
-            held_at = driver.wait_held(config.held_after, config.idle_hold)
-            why = driver.reset(pair, held_at, config.lockstep)
+            held = driver.wait_held(ended, config.idle_hold)
+            why = driver.reset(pair, held)
             if why:
                 raise RuntimeError(f"pair {i}: reset failed: {why}")
-            g = {"pair": i, **dataclasses.asdict(pair), **driver.drive(pair, per_goal, held_at)}
-            g["synchronised"] = g["synchronised"] and held_at is not None
+            reset_at = None if held is None else held + config.lockstep  # when the reset happened
+            g = {"pair": i, **dataclasses.asdict(pair), **driver.drive(pair, per_goal, reset_at)}
+            g["synchronised"] = g["synchronised"] and held is not None
+            ended = g["t_end"]
             goals.append(g)
             save_costmap(driver.costmap(), out / "costmaps" / f"goal_{i:02d}.npz")
             say(
@@ -461,6 +477,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="aware arm: frozen (the head as trained, the sim in lockstep with the camera chain: runs repeat "
         "exactly) or online (ssl_node goes on training, at real time: runs differ); default %(default)s",
     )
+    parser.add_argument("--planner-config", default="", help="planner_node's parameters (default config/planner.yaml)")
     parser.add_argument(
         "--snapshot-time", type=float, default=0.0, help="s of sim time of an rviz snapshot into OUT/snapshots"
     )
@@ -500,6 +517,7 @@ def main_config(args: argparse.Namespace) -> NavigateConfig:
         extractor=str(pathlib.Path(args.extractor).resolve()) if args.extractor else "",
         head=head,
         model=args.model,
+        planner_config=str(pathlib.Path(args.planner_config).resolve()) if args.planner_config else "",
         snapshot_time=max(0.0, args.snapshot_time),
     )
 

@@ -232,6 +232,7 @@ def plot_navigation(folder: pathlib.Path, summary: dict, path: pathlib.Path) -> 
     for i, a in enumerate(arms):
         f = summary[a]
         ax.text(i, traction[i] + torque[i], f"{f['goals_reached']}/{f['goals']} goals", ha="center", va="bottom")
+    ax.set_ylim(0, 1.15 * max([t + q for t, q in zip(traction, torque, strict=True)] + [1.0]))
     ax.set_xticks(x, arms)
     ax.set_ylabel("No-Go events per km")
     ax.set_title("No-Go events per km by cause (goals reached above)")

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <thread>
 
 #include "ssma_map/config_loader.h"
 #include "ssma_config/xmlrpc_yaml.h"
@@ -119,15 +120,22 @@ bool MapNode::lookup(const std::string& frame, const ros::Time& stamp, Eigen::Is
     *out = Eigen::Isometry3d::Identity();
     return true;
   }
-  try {
-    *out =
-        tf2::transformToEigen(tf_buffer_.lookupTransform(cfg_.map_frame, frame, stamp, ros::Duration(cfg_.tf_timeout)));
-    return true;
-  } catch (const tf2::TransformException& e) {
-    ++count->no_transform;
-    ROS_WARN_THROTTLE(5.0, "map: %s skipped, no transform %s <- %s at %.3f: %s", input, cfg_.map_frame.c_str(),
-                      frame.c_str(), stamp.toSec(), e.what());
-    return false;
+  // tf_timeout is waited in wall time: tf2's own timeout runs on ROS time, which stands still
+  // while a simulator in lockstep waits for a consumer of this map (a deadlock).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(cfg_.tf_timeout);
+  for (;;) {
+    try {
+      *out = tf2::transformToEigen(tf_buffer_.lookupTransform(cfg_.map_frame, frame, stamp));
+      return true;
+    } catch (const tf2::TransformException& e) {
+      if (std::chrono::steady_clock::now() >= deadline) {
+        ++count->no_transform;
+        ROS_WARN_THROTTLE(5.0, "map: %s skipped, no transform %s <- %s at %.3f: %s", input, cfg_.map_frame.c_str(),
+                          frame.c_str(), stamp.toSec(), e.what());
+        return false;
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
 }
 
@@ -142,32 +150,26 @@ MapNode::Acknowledge::~Acknowledge() {
 void MapNode::onProprio(const ssma_msgs::MobilityEstimate::ConstPtr& msg) {
   if (!cfg_.ordered) return addProprio(msg);
   // A window that began before the clear felt the ground before it (a reset vehicle's old place).
-  const double window = std::max(0.0, static_cast<double>(msg->window_end - msg->window_start));
-  if (msg->header.stamp.toSec() - window <= cleared_at_.toSec()) {
-    ++dropped_before_clear_;
-    return;
-  }
   if (msg->header.stamp < proprio_last_) {
     ++out_of_order_;  // a stream that goes back in time would hold the merge: dropped
     return;
   }
-  proprio_last_ = msg->header.stamp;
-  proprio_queue_.push_back(msg);
+  proprio_last_ = msg->header.stamp;  // dropped below or not, the stream has passed its stamp
+  const double window = std::max(0.0, static_cast<double>(msg->window_end - msg->window_start));
+  if (msg->header.stamp.toSec() - window <= cleared_at_.toSec()) ++dropped_before_clear_;
+  else proprio_queue_.push_back(msg);
   drainOrdered();
 }
 
 void MapNode::onVisual(const sensor_msgs::Image::ConstPtr& msg) {
   if (!cfg_.ordered) return addVisual(msg);
-  if (msg->header.stamp <= cleared_at_) {
-    ++dropped_before_clear_;
-    return;
-  }
   if (msg->header.stamp < visual_last_) {
     ++out_of_order_;
     return;
   }
   visual_last_ = msg->header.stamp;
-  visual_queue_.push_back(msg);
+  if (msg->header.stamp <= cleared_at_) ++dropped_before_clear_;
+  else visual_queue_.push_back(msg);
   drainOrdered();
 }
 

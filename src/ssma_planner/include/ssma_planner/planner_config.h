@@ -57,9 +57,12 @@ struct CostParams {
   /// Cost given to unexplored cells (0-100).
   double unknown_cost = 20.0;
   /// Extra cost per metre over a cell: weight x (cost / 100) ^ exponent; a metre of low
-  /// mobility ground (90) costs 1 + 14.6, of medium (40) 1 + 1.3, of high (5) ~1.
-  double weight = 20.0;
-  double exponent = 3.0;
+  /// mobility ground (90) costs 1 + 106, of medium (40) 1 + 0.8, of unexplored (20) and high
+  /// ~1. Low ground is all but lethal (the vehicle does not get out of it: the recovery gives
+  /// up), medium nearly free: at 20 and 3 (14.6 and 1.3) the oracle crossed mud a way round
+  /// avoided and reached 4-5 of 10 goals of world 32, here 10 (docs/experiments.md).
+  double weight = 200.0;
+  double exponent = 6.0;
 };
 
 /// Hybrid A* over (x, y, heading).

@@ -49,6 +49,8 @@ struct PlannerNodeConfig {
   /// speed: an experiment's resets and goals happen at the same ticks every run), or when this
   /// time is up (then the sim runs on). 0: no hold.
   double idle_hold = 0.0;
+  /// s of sim time before the first idle hold (the perception chain's first window is full by then).
+  double idle_hold_from = 0.0;
   /// costs: costmap, with the simulator in lockstep and map_node `ordered`: a tick t is served
   /// only once a costmap stamped at or after t - costmap_sync has been pasted (map_node stamps
   /// each with the period boundary it holds every input up to), so that the plan at a tick

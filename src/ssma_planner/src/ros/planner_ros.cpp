@@ -4,6 +4,7 @@
 #include <geometry_msgs/TransformStamped.h>
 #include <ros/master.h>
 #include <std_msgs/Float32.h>
+#include <std_msgs/Time.h>
 #include <tf2/LinearMath/Matrix3x3.h>
 #include <tf2/LinearMath/Quaternion.h>
 #include <tf2/LinearMath/Transform.h>
@@ -101,6 +102,7 @@ PlannerNode::PlannerNode(ros::NodeHandle& nh, const PlannerParams& params)
   global_pub_ = nh.advertise<nav_msgs::Path>("planner/global_plan", 1, true);
   band_pub_ = nh.advertise<nav_msgs::Path>("planner/path", 1);
   tilt_pub_ = nh.advertise<std_msgs::Float32>("planner/max_tilt", 10);
+  held_pub_ = nh.advertise<std_msgs::Time>("planner/idle_hold", 1, true);
   diag_pub_ = nh.advertise<diagnostic_msgs::DiagnosticArray>("diagnostics", 10);
   if (c.publish_passes)
     for (int k = 0; k < params_.planner.tilt.passes; ++k) {
@@ -242,7 +244,14 @@ void PlannerNode::applyPendingCostmaps(double upto) {
 void PlannerNode::serveSyncTicks(bool all) {
   const double lag = params_.node.costmap_sync;  // seconds: a tick minus it may be before 0
   size_t n = 0;
-  while (n < sync_ticks_.size() && (all || sync_ticks_[n].first.toSec() - lag <= costmap_stamp_.toSec())) {
+  // Until the first costmap, and before idle_hold_from, the ticks go: the chain's first window is
+  // not full yet and its nodes are warming up; the vehicle waits idle for its first goal, whose
+  // reset clears the map.
+  auto open = [&](const ros::Time& t) {
+    return costmap_stamp_.isZero() || (params_.node.idle_hold > 0 && t.toSec() < params_.node.idle_hold_from - 1e-6);
+  };
+  while (n < sync_ticks_.size() &&
+         (all || open(sync_ticks_[n].first) || sync_ticks_[n].first.toSec() - lag <= costmap_stamp_.toSec())) {
     applyPendingCostmaps(sync_ticks_[n].first.toSec() - lag);
     tick(sync_ticks_[n].first, sync_ticks_[n].second.get());
     ++n;
@@ -387,8 +396,14 @@ void PlannerNode::tick(const ros::Time& t, const nav_msgs::Odometry* odom) {
     publishDiagnostics(t);
     last_diagnostics_ = t;
   }
-  if (!goal_ && lockstep_ && params_.node.idle_hold > 0 && (hold_armed_ || !held_ticks_.empty())) {
-    if (held_ticks_.empty()) held_since_ = ros::WallTime::now();
+  if (!goal_ && lockstep_ && params_.node.idle_hold > 0 && (hold_armed_ || !held_ticks_.empty()) &&
+      t.toSec() >= params_.node.idle_hold_from - 1e-6) {
+    if (held_ticks_.empty()) {
+      held_since_ = ros::WallTime::now();
+      std_msgs::Time m;  // for whoever resets the vehicle for the next goal (ssma navigate)
+      m.data = t;
+      held_pub_.publish(m);
+    }
     held_ticks_.push_back(t);  // answered when a goal arrives (releaseHold)
     state_ = "idle (holding the sim for a goal)";
     return;

@@ -105,6 +105,7 @@ class PlannerNode {
   tf2_ros::Buffer tf_;
   tf2_ros::TransformListener tf_listener_;
   ros::Publisher cmd_pub_, global_pub_, band_pub_, tilt_pub_, diag_pub_;
+  ros::Publisher held_pub_;  //!< planner/idle_hold (std_msgs/Time, latched): the tick being held
   std::vector<ros::Publisher> pass_pubs_;
   ros::Subscriber odom_sub_, terrain_sub_, costmap_sub_, goal_sub_;
   std::unique_ptr<ActionServer> action_;
