@@ -40,7 +40,8 @@ cost:
   unknown_class: medium         # class the vehicle model assumes on unexplored ground
   unaware_class: high           # ... everywhere, for the mobility-unaware planner
   unknown_cost: 20.0            # cost of an unexplored cell
-  weight: 200.0                 # extra cost a metre: weight x (cost / 100) ^ exponent (low 106, medium 0.8)
+  unknown_fill: 2.0             # m: an unexplored cell this near explored ones takes the nearest one's cost (0: never)
+  weight: 200.0                 # extra cost a metre at a class cost: weight x (cost / 100) ^ exponent (low 106, medium 0.8); linear between classes
   exponent: 6.0
 
 # ---- global planner (Hybrid A*) ---------------------------------------------------------
@@ -73,6 +74,7 @@ teb:
   mobility_depth: 1.0           # cost growth a metre into a costly patch ...
   mobility_depth_cap: 2.0       # ... up to this depth (m)
   feasibility_horizon: 3.0      # m of band checked against the vehicle model
+  low_stop_horizon: 3.0         # m of band where ground that does not hold the vehicle (low) stops it: back off, plan round (0: creep in)
   tolerance: 0.1
   weight_path: 1.0
   weight_path_along: 0.3

@@ -42,6 +42,8 @@
   <arg name="snapshots" default="false"/>
   <arg name="snapshot_times" default="[20.0]"/>
   <arg name="out_dir" default="/tmp"/>
+  <!-- a rosbag of the costmaps and the planner's plans (the sim's bag has only its own topics); "": none -->
+  <arg name="planning_bag" default=""/>
 
   <include file="$(dirname)/sim.launch">
     <arg name="seed" value="$(arg seed)"/>
@@ -105,4 +107,6 @@
     <param name="out_dir" value="$(arg out_dir)/snapshots"/>
     <param name="rviz_config" value="$(dirname)/../config/rviz/navigate.rviz"/>
   </node>
+  <node if="$(eval planning_bag != '')" pkg="rosbag" type="record" name="planning_record"
+        args="-O $(arg planning_bag) /mobility/costmap /planner/global_plan /planner/path /planner/max_tilt"/>
 </launch>

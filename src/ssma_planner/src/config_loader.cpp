@@ -92,6 +92,7 @@ void loadPlannerConfig(const YAML::Node& root, PlannerConfig* config, RecoveryCo
     s.string("unaware_class", &unaware, {"low", "medium", "high"});
     p.unaware_class = unaware == "low" ? kLow : (unaware == "medium" ? kMedium : kHigh);
     s.number("unknown_cost", &p.unknown_cost, 0.0, 100.0);
+    s.number("unknown_fill", &p.unknown_fill, 0.0, 100.0);
     s.number("weight", &p.weight, 0.0, 1e4);
     s.number("exponent", &p.exponent, 0.1, 10.0);
     s.rejectUnknown();
@@ -129,6 +130,7 @@ void loadPlannerConfig(const YAML::Node& root, PlannerConfig* config, RecoveryCo
     s.number("mobility_depth", &p.mobility_depth, 0.0, 100.0);
     s.number("mobility_depth_cap", &p.mobility_depth_cap, 0.0, 100.0);
     s.positive("feasibility_horizon", &p.feasibility_horizon, 100.0);
+    s.number("low_stop_horizon", &p.low_stop_horizon, 0.0, 100.0);
     s.number("tolerance", &p.tolerance, 0.0, 1.0);
     for (auto [key, v] : std::initializer_list<std::pair<const char*, double*>>{
              {"weight_path", &p.weight_path},           {"weight_path_along", &p.weight_path_along},

@@ -111,8 +111,43 @@ int PlanningMap::classOfCost(int cost) const {
 
 float PlanningMap::penaltyOfCost(int cost) const {
   if (!cost_params_.use_mobility) return 0.0f;
-  const double c = cost < 0 ? cost_params_.unknown_cost : std::min(cost, 100);
-  return static_cast<float>(cost_params_.weight * std::pow(c / 100.0, cost_params_.exponent));
+  const CostParams& p = cost_params_;
+  const double c = cost < 0 ? p.unknown_cost : std::min(cost, 100);
+  const auto power = [&p](double v) { return p.weight * std::pow(v / 100.0, p.exponent); };
+  // Between two class costs the map's cost is the mean of theirs weighted by the classes'
+  // probabilities: the penalty is the same mean of the classes' penalties (linear in the cost).
+  for (int k = 0; k < 2; ++k) {
+    const double hi = p.class_cost[k], lo = p.class_cost[k + 1];
+    if (c <= hi && c >= lo) {
+      const double f = (c - lo) / std::max(1e-9, hi - lo);
+      return static_cast<float>(power(lo) + f * (power(hi) - power(lo)));
+    }
+  }
+  return static_cast<float>(power(c));  // beyond the lowest or the highest class's cost
+}
+
+std::vector<int8_t> PlanningMap::filledCosts() const {
+  const double reach = cost_params_.unknown_fill;
+  if (!cost_params_.use_mobility || reach <= 0) return cost_;
+  const size_t n = geo_.size();
+  size_t known = 0;
+  for (int8_t c : cost_) known += c >= 0;
+  if (known == 0 || known == n) return cost_;
+  // Distance of each unexplored cell to the nearest explored one, and which one it is.
+  cv::Mat unexplored(geo_.height, geo_.width, CV_8U);
+  for (size_t i = 0; i < n; ++i) unexplored.data[i] = cost_[i] >= 0 ? 0 : 255;
+  cv::Mat dist, labels;
+  cv::distanceTransform(unexplored, dist, labels, cv::DIST_L2, cv::DIST_MASK_5, cv::DIST_LABEL_PIXEL);
+  std::vector<int8_t> of_label(known + 1, -1);
+  const int* lab = labels.ptr<int>(0);
+  for (size_t i = 0; i < n; ++i)
+    if (cost_[i] >= 0 && lab[i] >= 0 && static_cast<size_t>(lab[i]) <= known) of_label[lab[i]] = cost_[i];
+  std::vector<int8_t> out = cost_;
+  const float* d = dist.ptr<float>(0);
+  const float cells = static_cast<float>(reach / geo_.resolution);
+  for (size_t i = 0; i < n; ++i)
+    if (cost_[i] < 0 && d[i] <= cells && lab[i] >= 0 && static_cast<size_t>(lab[i]) <= known) out[i] = of_label[lab[i]];
+  return out;
 }
 
 void PlanningMap::rebuild() {
@@ -123,8 +158,9 @@ void PlanningMap::rebuild() {
   slope_.assign(n, std::numeric_limits<float>::quiet_NaN());
   lethal_.assign(n, 0);
   obstacle_cells_ = steep_cells_ = marked_cells_ = 0;
+  const std::vector<int8_t> cost_of = filledCosts();
   for (size_t i = 0; i < n; ++i) {
-    const int cost = cost_[i] > 100 ? 100 : cost_[i];
+    const int cost = cost_of[i] > 100 ? 100 : cost_of[i];
     class_[i] = static_cast<int8_t>(cost_params_.use_mobility ? classOfCost(cost) : cost_params_.unaware_class);
     penalty_[i] = penaltyOfCost(cost);
     if (obstacle_[i]) {

@@ -193,6 +193,26 @@ TiltPlan TiltPlanner::plan(const PlanningMap& map, const std::vector<Pose2>& pat
   const BandResult& c = out.passes[out.chosen].band;
   out.speed = c.speed;
   out.steering = c.steering;
+  // Ground ahead that does not hold the vehicle even on the flat, while the ground under it
+  // does: the mobility-aware planner stops before it (the caller plans round it).
+  int low_class = -1;
+  if (aware && config_.teb.low_stop_horizon > 0 && !beyond) {
+    const auto holds = [&](int k) {
+      return slopeLimits(config_.vehicle, map.costParams().ground[k], 0.0, config_.tilt.min_accel).feasible();
+    };
+    if (holds(map.classAt(pose.x, pose.y))) {
+      along = 0.0;
+      for (size_t i = 1; i < b0.poses.size(); ++i) {
+        along += std::hypot(b0.poses[i].x - b0.poses[i - 1].x, b0.poses[i].y - b0.poses[i - 1].y);
+        if (along > config_.teb.low_stop_horizon) break;
+        const int k = map.classAt(b0.poses[i].x, b0.poses[i].y);
+        if (!holds(k)) {
+          low_class = k;
+          break;
+        }
+      }
+    }
+  }
   if (beyond) {
     out.stop = true;
     out.reason = "slope ahead " + std::to_string(static_cast<int>(std::lround(out.slope_ahead_deg))) + " deg: the " +
@@ -200,6 +220,10 @@ TiltPlan TiltPlanner::plan(const PlanningMap& map, const std::vector<Pose2>& pat
   } else if (c.collides) {
     out.stop = true;
     out.reason = c.reason;
+  } else if (low_class >= 0) {
+    out.stop = true;
+    out.low_ahead = true;
+    out.reason = std::string(className(low_class)) + " ground ahead does not hold the vehicle";
   } else {
     out.reason = c.reason;
   }

@@ -147,8 +147,44 @@ TEST(GlobalPlanner, SameInputSamePath) {
   }
 }
 
+TEST(PlanningMap, PenaltyIsTheClassesPenaltiesMeanBetweenTheirCosts) {
+  // The map's cost is the classes' costs weighted by their probabilities: between two classes
+  // the penalty is the same mean of theirs (linear in the cost); at a class's cost, the power law.
+  PlannerConfig c;
+  PlanningMap m = flatMap(c, 4.0);
+  const auto power = [&c](double v) { return c.cost.weight * std::pow(v / 100.0, c.cost.exponent); };
+  EXPECT_NEAR(m.penaltyOfCost(90), power(90), 1e-3);
+  EXPECT_NEAR(m.penaltyOfCost(40), power(40), 1e-4);
+  EXPECT_NEAR(m.penaltyOfCost(65), 0.5 * (power(40) + power(90)), 1e-3);  // halfway: half mud
+  EXPECT_NEAR(m.penaltyOfCost(76), power(40) + 0.72 * (power(90) - power(40)), 1e-3);
+  EXPECT_GT(m.penaltyOfCost(76), 1.9 * power(76));  // the learned map's mud: twice the power law
+  EXPECT_NEAR(m.penaltyOfCost(100), power(100), 1e-3);  // beyond the low class's cost: the power law
+  EXPECT_NEAR(m.penaltyOfCost(-1), power(5) + (20.0 - 5.0) / 35.0 * (power(40) - power(5)), 1e-4);  // unexplored: 20
+}
+
+TEST(PlanningMap, UnexploredCellsNextToExploredOnesTakeTheNearestCost) {
+  // Mud explored from x 0 to 2, high ground from x -2 to 0, the rest unexplored: 1 m past the
+  // mud the cell is mud, 1 m past the high ground high, 5 m away unexplored (unknown_cost).
+  PlannerConfig c;
+  c.vehicle.wheelbase = c.vehicle.track = 0.0;  // no wheel reach: each cell alone
+  PlanningMap m = flatMap(c, 20.0, -1);
+  addPatch(&m, 0.0, -1.0, 2.0, 1.0, 90);
+  addPatch(&m, -2.0, -1.0, -0.01, 1.0, 5);
+  EXPECT_NEAR(m.penaltyAt(3.0, 0.0), m.penaltyOfCost(90), 1e-3);
+  EXPECT_EQ(m.classAt(3.0, 0.0), kLow);
+  EXPECT_NEAR(m.penaltyAt(-3.0, 0.0), m.penaltyOfCost(5), 1e-4);
+  EXPECT_NEAR(m.penaltyAt(7.0, 0.0), m.penaltyOfCost(-1), 1e-4);
+  EXPECT_EQ(m.classAt(7.0, 0.0), c.cost.unknown_class);
+  EXPECT_EQ(m.cost(m.geometry().width * 40 + 52), -1);  // the map's own cost stays unexplored
+  c.cost.unknown_fill = 0.0;
+  PlanningMap off = flatMap(c, 20.0, -1);
+  addPatch(&off, 0.0, -1.0, 2.0, 1.0, 90);
+  EXPECT_NEAR(off.penaltyAt(3.0, 0.0), off.penaltyOfCost(-1), 1e-4);
+}
+
 TEST(PlanningMap, PastesWindowsOnItsLattice) {
   PlannerConfig c;
+  c.cost.unknown_fill = 0.0;  // the patch alone (not the unexplored cells next to it)
   PlanningMap m = flatMap(c, 20.0, -1);
   GridGeometry w;
   w.resolution = 0.25;

@@ -101,6 +101,7 @@ TEST(Teb, MobilityTermMovesTheBandOffMudTheUnawareBandCrosses) {
   // Driven in the 10 Hz loop along the straight path, from 4 m before the patch.
   const auto path = straightPath(-4, 16, 0);
   PlannerConfig aware = onePass();
+  aware.teb.low_stop_horizon = 0.0;  // the band's term alone (not the stop before low ground)
   PlanningMap am = flatMap(aware);
   addPatch(&am, 3.0, -0.6, 5.0, 3.0, 90);
   TiltPlanner atp(aware);
@@ -121,6 +122,33 @@ TEST(Teb, MobilityTermMovesTheBandOffMudTheUnawareBandCrosses) {
   for (const Pose2& p : a) min_y = std::min(min_y, p.y);
   EXPECT_LT(min_y, -0.6);  // it went below the patch
   EXPECT_GT(a.back().x, 10.0);  // and on
+}
+
+TEST(TiltPasses, LowGroundAcrossThePathStopsTheAwareVehicleBeforeIt) {
+  // Mud across the whole way from x 3 to 5: the aware vehicle stops before it (its footprint's
+  // front short of x 3), the unaware one drives on through it.
+  const auto path = straightPath(-4, 16, 0);
+  PlannerConfig aware = onePass();
+  PlanningMap am = flatMap(aware);
+  addPatch(&am, 3.0, -20.0, 5.0, 20.0, 90);
+  TiltPlanner atp(aware);
+  TiltPlan last;
+  const auto a = drive(&atp, am, path, {-4, 0, 0}, 60, &last);
+  EXPECT_TRUE(last.stop);
+  EXPECT_TRUE(last.low_ahead);
+  EXPECT_NE(last.reason.find("low ground ahead"), std::string::npos) << last.reason;
+  double max_x = -1e9;
+  for (const Pose2& p : a) max_x = std::max(max_x, p.x);
+  EXPECT_LT(max_x + 0.5 * aware.vehicle.length, 3.0) << "the front reached x " << max_x + 0.5 * aware.vehicle.length;
+  EXPECT_GT(max_x, -2.0);  // it drove up to the mud first
+
+  PlannerConfig unaware = onePass();
+  unaware.cost.use_mobility = false;
+  PlanningMap um = flatMap(unaware);
+  addPatch(&um, 3.0, -20.0, 5.0, 20.0, 90);
+  TiltPlanner utp(unaware);
+  const auto u = drive(&utp, um, path, {-4, 0, 0}, 90);
+  EXPECT_GT(u.back().x, 5.0);
 }
 
 TEST(TiltPasses, StepsTooSteepForTheMotorAreInfeasible) {

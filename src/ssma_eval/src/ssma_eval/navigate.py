@@ -74,6 +74,9 @@ class NavigateConfig:
     snapshot_time: float = 0.0
     #: the sim's real-time factor while rviz is up (it cannot keep up with an unthrottled sim)
     snapshot_real_time_factor: float = 2.0
+    #: rosbag record the costmaps and the planner's paths into out/planning.bag (the sim's bag has
+    #: only what the sim publishes)
+    record_planning: bool = False
 
 
 def world_config(root: pathlib.Path, out: pathlib.Path, steep_mounds: int) -> pathlib.Path:
@@ -110,6 +113,8 @@ def launch_command(root: pathlib.Path, port: int, out: pathlib.Path, config: Nav
         cmd.append(f"planner_config:={config.planner_config}")
     if config.snapshot_time > 0:
         cmd += ["snapshots:=true", f"snapshot_times:=[{config.snapshot_time}]", f"out_dir:={out}"]
+    if config.record_planning:
+        cmd.append(f"planning_bag:={out / 'planning.bag'}")
     if config.arm == "oracle":  # the upper bound knows the ground's heights too
         cmd.append(f"heights_dir:={out / 'ground_truth'}")
     if config.arm == "aware":
@@ -481,6 +486,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--snapshot-time", type=float, default=0.0, help="s of sim time of an rviz snapshot into OUT/snapshots"
     )
+    parser.add_argument(
+        "--record-planning",
+        action="store_true",
+        help="also record the costmaps, the global plan and the band into OUT/planning.bag",
+    )
     parser.add_argument("--out", required=True, help="folder for navigate.json, the bag and the logs")
     parser.add_argument("--quiet", action="store_true")
 
@@ -519,6 +529,7 @@ def main_config(args: argparse.Namespace) -> NavigateConfig:
         model=args.model,
         planner_config=str(pathlib.Path(args.planner_config).resolve()) if args.planner_config else "",
         snapshot_time=max(0.0, args.snapshot_time),
+        record_planning=args.record_planning,
     )
 
 

@@ -56,7 +56,15 @@ struct CostParams {
   int unknown_class = kMedium;
   /// Cost given to unexplored cells (0-100).
   double unknown_cost = 20.0;
-  /// Extra cost per metre over a cell: weight x (cost / 100) ^ exponent; a metre of low
+  /// m: an unexplored cell this near an explored one takes the nearest explored cell's cost
+  /// (terrain patches are wider than that). The camera sees from 2.65 m ahead: a vehicle that
+  /// turns drives onto ground it never saw, and next to mapped mud that ground is mostly mud.
+  /// 0: unexplored cells cost unknown_cost.
+  double unknown_fill = 2.0;
+  /// Extra cost per metre over a cell of a class's cost: weight x (cost / 100) ^ exponent;
+  /// between two classes' costs, linear (the map's cost is the classes' costs weighted by their
+  /// probabilities: the penalty is the expected one; the learned map's mud, 74-77, costs 70-80
+  /// a metre, where the power law gave it 30-39, less than many a way round). A metre of low
   /// mobility ground (90) costs 1 + 106, of medium (40) 1 + 0.8, of unexplored (20) and high
   /// ~1. Low ground is all but lethal (the vehicle does not get out of it: the recovery gives
   /// up), medium nearly free: at 20 and 3 (14.6 and 1.3) the oracle crossed mud a way round
@@ -103,6 +111,11 @@ struct TebConfig {
   double mobility_depth = 1.0;
   double mobility_depth_cap = 2.0;
   double feasibility_horizon = 3.0;  //!< m of the band checked against the vehicle model
+  /// m of the band checked for ground the vehicle model says does not hold it even on the flat
+  /// (low mobility: the wheels spin) while the ground under the vehicle does: the mobility-aware
+  /// planner stops there, backs off and plans round it instead of creeping in (a vehicle in mud
+  /// does not get out). 0: it creeps in at creep_speed.
+  double low_stop_horizon = 3.0;
   double tolerance = 0.1;          //!< relative slack of the kinematic checks of a pass
   // Weights of the cost terms (teb_local_planner's names where it has them).
   double weight_path = 1.0;         //!< distance across the global path

@@ -92,6 +92,9 @@ class PlanningMap {
   float penaltyOfCost(int cost) const;
 
  private:
+  /// cost_ with unexplored cells within CostParams::unknown_fill of explored ones given the
+  /// nearest one's cost.
+  std::vector<int8_t> filledCosts() const;
   template <typename T>
   void paste(const GridGeometry& window, const std::vector<T>& src, std::vector<T>* dst, const char* what);
 
