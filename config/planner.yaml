@@ -74,6 +74,8 @@ teb:
   mobility_depth: 1.0           # cost growth a metre into a costly patch ...
   mobility_depth_cap: 2.0       # ... up to this depth (m)
   feasibility_horizon: 3.0      # m of band checked against the vehicle model
+  unexplored_speed: 0.0         # m/s at most while the band's first unexplored_horizon m cross unexplored ground (0: no limit)
+  unexplored_horizon: 3.0       # m
   low_stop_horizon: 3.0         # m of band where ground that does not hold the vehicle (low) stops it: back off, plan round (0: creep in)
   tolerance: 0.1
   weight_path: 1.0

@@ -26,6 +26,8 @@ std::string PlannerConfig::validate() const {
   if (global.step <= global.bin_size * std::sqrt(2.0))
     return "global/step: " + num(global.step) + " m must be longer than a bin's diagonal (" +
            num(global.bin_size * std::sqrt(2.0)) + " m), or the search stays in its bins";
+  if (teb.unexplored_speed > teb.max_speed)
+    return "teb/unexplored_speed: " + num(teb.unexplored_speed) + " m/s is above teb/max_speed (" + num(teb.max_speed) + ")";
   if (teb.creep_speed > teb.max_speed)
     return "teb/creep_speed: " + num(teb.creep_speed) + " m/s is above teb/max_speed (" + num(teb.max_speed) + ")";
   for (int c = 0; c < 3; ++c)

@@ -131,6 +131,8 @@ void loadPlannerConfig(const YAML::Node& root, PlannerConfig* config, RecoveryCo
     s.number("mobility_depth_cap", &p.mobility_depth_cap, 0.0, 100.0);
     s.positive("feasibility_horizon", &p.feasibility_horizon, 100.0);
     s.number("low_stop_horizon", &p.low_stop_horizon, 0.0, 100.0);
+    s.number("unexplored_speed", &p.unexplored_speed, 0.0, 100.0);
+    s.number("unexplored_horizon", &p.unexplored_horizon, 0.0, 100.0);
     s.number("tolerance", &p.tolerance, 0.0, 1.0);
     for (auto [key, v] : std::initializer_list<std::pair<const char*, double*>>{
              {"weight_path", &p.weight_path},           {"weight_path_along", &p.weight_path_along},

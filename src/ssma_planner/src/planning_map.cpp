@@ -158,9 +158,9 @@ void PlanningMap::rebuild() {
   slope_.assign(n, std::numeric_limits<float>::quiet_NaN());
   lethal_.assign(n, 0);
   obstacle_cells_ = steep_cells_ = marked_cells_ = 0;
-  const std::vector<int8_t> cost_of = filledCosts();
+  filled_ = filledCosts();
   for (size_t i = 0; i < n; ++i) {
-    const int cost = cost_of[i] > 100 ? 100 : cost_of[i];
+    const int cost = filled_[i] > 100 ? 100 : filled_[i];
     class_[i] = static_cast<int8_t>(cost_params_.use_mobility ? classOfCost(cost) : cost_params_.unaware_class);
     penalty_[i] = penaltyOfCost(cost);
     if (obstacle_[i]) {
@@ -236,6 +236,11 @@ double PlanningMap::penaltyAt(double x, double y) const {
   int c, r;
   if (!geo_.cellOf(x, y, &c, &r)) return penaltyOfCost(-1);
   return penalty_[static_cast<size_t>(r) * geo_.width + c];
+}
+
+bool PlanningMap::exploredAt(double x, double y) const {
+  int c, r;
+  return geo_.cellOf(x, y, &c, &r) && filled_[static_cast<size_t>(r) * geo_.width + c] >= 0;
 }
 
 int PlanningMap::classAt(double x, double y) const {

@@ -227,7 +227,22 @@ TiltPlan TiltPlanner::plan(const PlanningMap& map, const std::vector<Pose2>& pat
   } else {
     out.reason = c.reason;
   }
-  if (out.stop) out.speed = 0.0;
+  if (out.stop) {
+    out.speed = 0.0;
+  } else if (aware && config_.teb.unexplored_speed > 0 && out.speed > config_.teb.unexplored_speed) {
+    // Slower onto ground not seen yet (the band's first unexplored_horizon m).
+    const Band& b = c.band;
+    along = 0.0;
+    for (size_t i = 1; i < b.poses.size(); ++i) {
+      along += std::hypot(b.poses[i].x - b.poses[i - 1].x, b.poses[i].y - b.poses[i - 1].y);
+      if (along > config_.teb.unexplored_horizon) break;
+      if (!map.exploredAt(b.poses[i].x, b.poses[i].y)) {
+        out.speed = config_.teb.unexplored_speed;
+        out.slowed_unexplored = true;
+        break;
+      }
+    }
+  }
   return out;
 }
 

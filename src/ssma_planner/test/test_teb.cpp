@@ -151,6 +151,32 @@ TEST(TiltPasses, LowGroundAcrossThePathStopsTheAwareVehicleBeforeIt) {
   EXPECT_GT(u.back().x, 5.0);
 }
 
+TEST(TiltPasses, SlowerOntoUnexploredGround) {
+  // Explored (high) ground up to x 6, unexplored past it: once the band's first 3 m reach the
+  // unexplored ground the vehicle goes at unexplored_speed; with the ground explored up to x 30
+  // it is at cruise speed at the same place.
+  const auto path = straightPath(-4, 16, 0);
+  PlannerConfig c = onePass();
+  c.cost.unknown_fill = 0.0;
+  c.teb.unexplored_speed = 0.75;  // off by default
+  const auto run = [&](double explored_to, TiltPlan* last) {
+    PlanningMap m = flatMap(c, 40.0, -1);
+    addPatch(&m, -20.0, -20.0, explored_to, 20.0, 5);
+    TiltPlanner tp(c);
+    return drive(&tp, m, path, {-4, 0, 0}, 80, last).back();
+  };
+  TiltPlan near_edge, far_edge;
+  const Pose2 a = run(6.0, &near_edge);
+  const Pose2 b = run(30.0, &far_edge);
+  EXPECT_GT(a.x, 3.0);  // the band's first 3 m past x 6
+  EXPECT_LT(a.x, 6.0);
+  EXPECT_TRUE(near_edge.slowed_unexplored);
+  EXPECT_LE(near_edge.speed, c.teb.unexplored_speed + 1e-9);
+  EXPECT_FALSE(far_edge.slowed_unexplored);
+  EXPECT_GT(far_edge.speed, 1.2);
+  EXPECT_GT(b.x, a.x + 1.0);
+}
+
 TEST(TiltPasses, StepsTooSteepForTheMotorAreInfeasible) {
   PlannerConfig c;
   PlanningMap m = flatMap(c);

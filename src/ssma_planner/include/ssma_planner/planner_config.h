@@ -116,6 +116,12 @@ struct TebConfig {
   /// planner stops there, backs off and plans round it instead of creeping in (a vehicle in mud
   /// does not get out). 0: it creeps in at creep_speed.
   double low_stop_horizon = 3.0;
+  /// m/s at most while the band's first unexplored_horizon m cross unexplored ground (the
+  /// mobility-aware planner: the camera sees from 2.65 m ahead, the costmap comes 0.5 s later;
+  /// a vehicle turning onto ground it has not seen slows down until it has). 0: no limit (the
+  /// default: 0.75 did not help, docs/experiments.md).
+  double unexplored_speed = 0.0;
+  double unexplored_horizon = 3.0;
   double tolerance = 0.1;          //!< relative slack of the kinematic checks of a pass
   // Weights of the cost terms (teb_local_planner's names where it has them).
   double weight_path = 1.0;         //!< distance across the global path

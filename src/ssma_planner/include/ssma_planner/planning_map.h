@@ -82,7 +82,9 @@ class PlanningMap {
   double clearanceAt(double x, double y) const;
   double penaltyAt(double x, double y) const;
   int classAt(double x, double y) const;
-  double heightAt(double x, double y) const;  //!< bilinear where known; NaN unknown or outside
+  double heightAt(double x, double y) const;
+  /// Whether the cell holding (x, y) has a cost, its own or filled (CostParams::unknown_fill).
+  bool exploredAt(double x, double y) const;  //!< bilinear where known; NaN unknown or outside
 
   int obstacleCells() const { return obstacle_cells_; }
   int steepCells() const { return steep_cells_; }
@@ -111,6 +113,7 @@ class PlanningMap {
   std::vector<uint8_t> lethal_;
   std::vector<float> clearance_;
   std::vector<float> penalty_;
+  std::vector<int8_t> filled_;
   std::vector<int8_t> class_;
   std::vector<float> slope_;
   int obstacle_cells_ = 0;

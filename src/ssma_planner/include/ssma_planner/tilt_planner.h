@@ -44,6 +44,7 @@ struct TiltPlan {
   double speed = 0.0;              //!< m/s, command
   double steering = 0.0;           //!< rad, command
   bool stop = false;               //!< hold the vehicle (reason says why)
+  bool slowed_unexplored = false;  //!< its speed is TebConfig::unexplored_speed: unexplored ground ahead
   bool low_ahead = false;          //!< it stops before ground that does not hold it (TebConfig::low_stop_horizon)
   std::string reason;              //!< why it stops, or what limits the chosen pass
 };

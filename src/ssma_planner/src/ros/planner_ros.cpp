@@ -497,13 +497,7 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
   }
   if (backoff_.active) {
     const double moved = std::hypot(pose.x - backoff_.x, pose.y - backoff_.y);
-    // Not back into ground that does not hold the vehicle (the mud it came through): the
-    // ground a quarter metre behind the footprint.
-    const double behind = 0.5 * params_.planner.vehicle.length + 0.25;
-    const bool low_behind = params_.planner.cost.use_mobility &&
-                            map_.classAt(pose.x - behind * std::cos(pose.yaw), pose.y - behind * std::sin(pose.yaw)) == kLow;
-    if (low_behind) ++counts_["backoffs_cut_short"];
-    if (!low_behind && moved < c.backoff_distance &&
+    if (moved < c.backoff_distance &&
         (t - backoff_.since).toSec() < 4.0 * c.backoff_distance / c.backoff_speed) {
       publishCommand(t, ssma_msgs::DriveCommand::SPEED, -c.backoff_speed, 0.0, 0.0, -1);
       last_command_speed_ = -c.backoff_speed;
@@ -533,6 +527,7 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
   }
   if (need && !replan(t, pose) && path_.empty() && c.backoff_distance > 0 &&
       plan_failure_.find("every way") != std::string::npos) {
+    hold(t, "no forward path from here");
     startBackoff(t, pose, "no forward path from here");
     return;
   }
@@ -569,11 +564,10 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
     const double c0 = std::cos(pose.yaw), s0 = std::sin(pose.yaw);
     const double from = 0.5 * params_.planner.vehicle.length;
     const double r = map_.geometry().resolution;
-    const GridGeometry& g = map_.geometry();
     for (double a = from; a <= from + params_.planner.teb.low_stop_horizon; a += 0.5 * r)
       for (double l = -2.0; l <= 2.0; l += 0.5 * r) {
         const double x = pose.x + a * c0 - l * s0, y = pose.y + a * s0 + l * c0;
-        if (g.contains(x, y) && map_.classAt(x, y) == kLow) map_.markSteep(x, y);
+        if (map_.classAt(x, y) == kLow) map_.markSteep(x, y);
       }
     map_.rebuild();
     path_.clear();
@@ -744,7 +738,7 @@ void PlannerNode::publishDiagnostics(const ros::Time& t) {
   kv("stuck_events", std::to_string(recovery_.stuckEvents()));
   kv("recoveries", std::to_string(recovery_.recoveries()));
   for (const char* k : {"goals_accepted", "goals_refused", "goals_reached", "goals_aborted", "replans", "plan_failures",
-                        "paths_replaced", "path_blocked", "path_deviations", "backoffs", "backoffs_cut_short", "stops_slope", "stops_low_ground", "stops_collision", "stale_costmap_ticks",
+                        "paths_replaced", "path_blocked", "path_deviations", "backoffs", "stops_slope", "stops_low_ground", "stops_collision", "stale_costmap_ticks",
                         "pose_lost", "dropped_nan_odometry", "dropped_bad_costmap", "dropped_costmap_frame",
                         "dropped_bad_terrain_grid", "time_jumped_back"})
     kv(k, std::to_string(counts_[k]));
