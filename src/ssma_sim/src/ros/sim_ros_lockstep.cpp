@@ -32,10 +32,13 @@ void SimNode::serviceResets() {
   std::lock_guard<std::mutex> lock(reset_mutex_);
   if (reset_requests_.empty()) return;
   const double now_s = sim_->time();
+  // Half a physics step of slack: a stamp that went through a float (rospy.Time.from_sec
+  // truncates to the nanosecond below) is a hair before its step.
+  const double slack = 0.5 / sim_->config().sim.physics_rate;
   bool any = false;
   for (ResetRequest* r : reset_requests_) {
-    if (r->acts_at > now_s + 1e-9) continue;  // its tick's command acts later
-    if (r->acts_at >= 0.0 && r->acts_at < now_s - 1e-9) {
+    if (r->acts_at > now_s + slack) continue;  // its tick's command acts later
+    if (r->acts_at >= 0.0 && r->acts_at < now_s - slack) {
       ++late_resets_;  // a driver not in step with the sim: counted, done now
       ROS_WARN("sim: a reset for %.3f s arrived at %.3f s (this run will not repeat exactly)", r->acts_at, now_s);
     }
