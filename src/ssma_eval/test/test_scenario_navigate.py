@@ -118,3 +118,18 @@ def test_plot_and_report_section(tmp_path):
     assert "| unaware | 0/1 | 0.0 | 66.67 |" in text and "| aware | 1/1 | 100.0 | 0.00 |" in text
     assert "navigate/navigation.png" in text and "not measurable" in text
     assert navigate_section(tmp_path, None)[-1].startswith("Not produced")
+
+
+def test_record_planning_asks_the_launch_file_for_its_bag(tmp_path):
+    # --record-planning: navigate.launch's planning_bag (costmaps and plans), which it declares.
+    from ssma_eval.navigate import NavigateConfig, launch_command
+
+    root = pathlib.Path(__file__).resolve().parents[3]
+    plain = launch_command(root, 1, tmp_path, NavigateConfig())
+    assert not any(a.startswith("planning_bag:=") for a in plain)
+    cmd = launch_command(root, 1, tmp_path, NavigateConfig(record_planning=True))
+    assert f"planning_bag:={tmp_path / 'planning.bag'}" in cmd
+    launch = (root / "launch" / "navigate.launch").read_text()
+    assert '<arg name="planning_bag" default=""/>' in launch
+    args = cli.build_parser("navigate").parse_args(["navigate", "--out", str(tmp_path), "--record-planning"])
+    assert args.record_planning
