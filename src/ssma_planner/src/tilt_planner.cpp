@@ -197,16 +197,16 @@ TiltPlan TiltPlanner::plan(const PlanningMap& map, const std::vector<Pose2>& pat
   // does: the mobility-aware planner stops before it (the caller plans round it).
   int low_class = -1;
   if (aware && config_.teb.low_stop_horizon > 0 && !beyond) {
-    const auto holds = [&](int k) {
-      return slopeLimits(config_.vehicle, map.costParams().ground[k], 0.0, config_.tilt.min_accel).feasible();
-    };
-    if (holds(map.classAt(pose.x, pose.y))) {
+    std::array<bool, 3> holds{};
+    for (int k = 0; k < 3; ++k)
+      holds[k] = slopeLimits(config_.vehicle, map.costParams().ground[k], 0.0, config_.tilt.min_accel).feasible();
+    if (holds[map.classAt(pose.x, pose.y)]) {
       along = 0.0;
       for (size_t i = 1; i < b0.poses.size(); ++i) {
         along += std::hypot(b0.poses[i].x - b0.poses[i - 1].x, b0.poses[i].y - b0.poses[i - 1].y);
         if (along > config_.teb.low_stop_horizon) break;
         const int k = map.classAt(b0.poses[i].x, b0.poses[i].y);
-        if (!holds(k)) {
+        if (!holds[k]) {
           low_class = k;
           break;
         }

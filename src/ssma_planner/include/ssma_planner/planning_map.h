@@ -82,9 +82,9 @@ class PlanningMap {
   double clearanceAt(double x, double y) const;
   double penaltyAt(double x, double y) const;
   int classAt(double x, double y) const;
-  double heightAt(double x, double y) const;
+  double heightAt(double x, double y) const;  //!< bilinear where known; NaN unknown or outside
   /// Whether the cell holding (x, y) has a cost, its own or filled (CostParams::unknown_fill).
-  bool exploredAt(double x, double y) const;  //!< bilinear where known; NaN unknown or outside
+  bool exploredAt(double x, double y) const;
 
   int obstacleCells() const { return obstacle_cells_; }
   int steepCells() const { return steep_cells_; }

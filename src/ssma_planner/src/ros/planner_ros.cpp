@@ -561,44 +561,14 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
     // low_stop_horizon m long and 4 m wide past the footprint, are lethal until the next goal;
     // back off and plan round them.
     ++counts_["stops_low_ground"];
-    const double c0 = std::cos(pose.yaw), s0 = std::sin(pose.yaw);
-    const double from = 0.5 * params_.planner.vehicle.length;
-    const double r = map_.geometry().resolution;
-    for (double a = from; a <= from + params_.planner.teb.low_stop_horizon; a += 0.5 * r)
-      for (double l = -2.0; l <= 2.0; l += 0.5 * r) {
-        const double x = pose.x + a * c0 - l * s0, y = pose.y + a * s0 + l * c0;
-        if (map_.classAt(x, y) == kLow) map_.markSteep(x, y);
-      }
-    map_.rebuild();
-    path_.clear();
-    last_plan_ = ros::Time();
-    if (c.backoff_distance > 0) {
-      hold(t, tp.reason);
-      startBackoff(t, pose, "low ground ahead");
-      return;
-    }
-    tilt_.reset();
-    return hold(t, tp.reason);
+    return markAheadAndBackOff(t, pose, 0.5 * params_.planner.vehicle.length, params_.planner.teb.low_stop_horizon,
+                               true, tp.reason, "low ground ahead");
   }
   if (tp.stop) {
     ++counts_[tp.passes[tp.chosen].band.collides ? "stops_collision" : "stops_slope"];
-    if (!tp.passes[tp.chosen].band.collides) {
-      // The slope ahead is beyond the vehicle: 2.5 m x 4 m of ground ahead, past the footprint,
-      // is lethal until the next goal; plan round it.
-      const double c0 = std::cos(pose.yaw), s0 = std::sin(pose.yaw);
-      const double from = 0.5 * params_.planner.vehicle.length + params_.planner.global.clearance;
-      const double r = map_.geometry().resolution;
-      for (double a = from; a <= from + 2.5; a += 0.5 * r)
-        for (double l = -2.0; l <= 2.0; l += 0.5 * r) map_.markSteep(pose.x + a * c0 - l * s0, pose.y + a * s0 + l * c0);
-      map_.rebuild();
-      path_.clear();
-      last_plan_ = ros::Time();
-      if (c.backoff_distance > 0) {
-        hold(t, tp.reason);
-        startBackoff(t, pose, "a slope beyond the vehicle ahead");
-        return;
-      }
-    }
+    if (!tp.passes[tp.chosen].band.collides)  // the slope ahead is beyond the vehicle: 2.5 m x 4 m of it
+      return markAheadAndBackOff(t, pose, 0.5 * params_.planner.vehicle.length + params_.planner.global.clearance,
+                                 2.5, false, tp.reason, "a slope beyond the vehicle ahead");
     tilt_.reset();
     return hold(t, tp.reason);
   }
@@ -643,6 +613,29 @@ bool PlannerNode::loadHeights() {
     ROS_ERROR_THROTTLE(10, "planner: heights_dir %s: %s", dir.c_str(), e.what());
   }
   return heights_loaded_;
+}
+
+void PlannerNode::markAheadAndBackOff(const ros::Time& t, const Pose2& pose, double from, double length, bool only_low,
+                                      const std::string& reason, const char* why) {
+  // The ground from `from` to `from + length` m ahead of base_link, 2 m either side (only its
+  // low-mobility cells with only_low), is lethal until the next goal; back off and plan round it.
+  const double c0 = std::cos(pose.yaw), s0 = std::sin(pose.yaw);
+  const double r = map_.geometry().resolution;
+  for (double a = from; a <= from + length; a += 0.5 * r)
+    for (double l = -2.0; l <= 2.0; l += 0.5 * r) {
+      const double x = pose.x + a * c0 - l * s0, y = pose.y + a * s0 + l * c0;
+      if (!only_low || map_.classAt(x, y) == kLow) map_.markSteep(x, y);
+    }
+  map_.rebuild();
+  path_.clear();
+  last_plan_ = ros::Time();
+  if (params_.node.backoff_distance > 0) {
+    hold(t, reason);
+    startBackoff(t, pose, why);
+    return;
+  }
+  tilt_.reset();
+  hold(t, reason);
 }
 
 void PlannerNode::startBackoff(const ros::Time& t, const Pose2& pose, const char* why) {
