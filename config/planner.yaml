@@ -19,8 +19,9 @@ costmap_timeout: 10.0           # s without a costmap before the vehicle holds (
 goal_timeout: 300.0             # s on one goal before it is aborted
 unreachable_timeout: 10.0       # s without a global plan before the goal is aborted
 publish_passes: true            # planner/tilt_paths/deg_00 ... deg_40
-backoff_distance: 2.0           # m reversed straight after a slope stop or with no forward path (0: never)
+backoff_distance: 2.0           # m reversed after a stop before ground ahead or with no forward path (0: never)
 backoff_speed: 0.5              # m/s
+backoff_turns: false            # true: reverse on the clear arc (straight or tightest) facing the cheapest way on (tried: no better)
 heights_dir: ""                 # a sim ground-truth folder whose heights are known in advance (the oracle); "": none
 goal_settle: 1.0                # s at rest after a goal is accepted (the vehicle settles after a reset); its time counts after
 idle_hold: 0.0                  # s (wall) a sim in lockstep is held at the first idle tick until a goal comes (0: never)

@@ -133,3 +133,32 @@ def test_record_planning_asks_the_launch_file_for_its_bag(tmp_path):
     assert '<arg name="planning_bag" default=""/>' in launch
     args = cli.build_parser("navigate").parse_args(["navigate", "--out", str(tmp_path), "--record-planning"])
     assert args.record_planning
+
+
+@pytest.mark.parametrize("memory, cleared", [("world", [0]), ("goal", [0, 1, 2])])
+def test_the_aware_map_is_cleared_at_the_first_goal_and_kept_over_the_world_unless_asked(
+    monkeypatch, tmp_path, memory, cleared
+):
+    # --map-memory: the reset of every goal clears the aware arm's map with "goal", only the
+    # first's with "world" (the default); the camera-less arms have no map to clear.
+    from types import SimpleNamespace
+
+    from ssma_eval.navigate import Driver, NavigateConfig, main_config
+    from ssma_eval.navigate_pairs import Pair
+
+    for key in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOSTNAME"):  # restored after the test
+        monkeypatch.setenv(key, "http://127.0.0.1:1" if key == "ROS_MASTER_URI" else "127.0.0.1")
+    env = {"ROS_MASTER_URI": "http://127.0.0.1:1", "ROS_IP": "127.0.0.1", "ROS_HOSTNAME": "127.0.0.1"}
+    pair = Pair(0.0, 0.0, 0.0, 40.0, 0.0, 5.0)
+    for aware in (True, False):
+        driver = Driver(env, aware, memory == "goal")
+        goal, calls = [0], []
+        driver._reset = lambda **kw: SimpleNamespace(success=True, message="")
+        driver._clear = lambda: calls.append(goal[0])
+        for i in range(3):
+            goal[0] = i
+            assert driver.reset(pair, None, first=i == 0) == ""
+        assert calls == (cleared if aware else [])
+    assert NavigateConfig().map_memory == "world"
+    args = cli.build_parser("navigate").parse_args(["navigate", "--out", str(tmp_path), "--map-memory", memory])
+    assert main_config(args).map_memory == memory

@@ -281,4 +281,43 @@ size_t GlobalPlanner::firstBlocked(const PlanningMap& map, const std::vector<Pos
   return npos;
 }
 
+double GlobalPlanner::backoffCurvature(const PlanningMap& map, const Pose2& pose, double distance, double goal_x,
+                                       double goal_y, double look_ahead) {
+  if (!(distance > 0.0) || !std::isfinite(pose.x) || !std::isfinite(pose.y) || !std::isfinite(pose.yaw)) return 0.0;
+  if (!map.geometry().contains(goal_x, goal_y)) return 0.0;
+  heuristic(map, goal_x, goal_y);
+  const double k = 1.0 / config_.min_turning_radius;
+  const int samples = std::max(1, static_cast<int>(std::ceil(distance / kSample - 1e-9)));
+  const GridGeometry& g = map.geometry();
+  // A turning arc leaves the track the vehicle came along: its footprint's circles only over
+  // cells of their own cost (seen, not filled) and not low (next to mud unseen ground is mud).
+  auto seen = [&](const Pose2& q) {
+    for (const FootprintCircle& f : footprint_) {
+      int c, r;
+      if (!g.cellOf(q.x + f.offset * std::cos(q.yaw), q.y + f.offset * std::sin(q.yaw), &c, &r)) return false;
+      const size_t i = static_cast<size_t>(r) * g.width + c;
+      if (map.cost(i) < 0 || map.mobilityClass(i) == kLow) return false;
+    }
+    return true;
+  };
+  double best = 0.0, best_cost = std::numeric_limits<double>::infinity();
+  for (const double kappa : {0.0, k, -k}) {  // straight first: it wins a tie
+    double cost = 0.0;
+    bool clear = true;
+    Pose2 q = pose;
+    for (int i = 1; i <= samples && clear; ++i) {
+      q = alongArc(pose, kappa, -distance * i / samples);
+      clear = footprintClearance(map, footprint_, q) >= 0.0 && (kappa == 0.0 || seen(q));
+      cost += distance / samples * (1.0 + map.penaltyAt(q.x, q.y));
+    }
+    if (!clear) continue;
+    const double ahead = h(map, q.x + look_ahead * std::cos(q.yaw), q.y + look_ahead * std::sin(q.yaw));
+    if (cost + ahead < best_cost) {
+      best_cost = cost + ahead;
+      best = kappa;
+    }
+  }
+  return best;
+}
+
 }  // namespace ssma_planner

@@ -204,3 +204,41 @@ TEST(PlanningMap, PastesWindowsOnItsLattice) {
   w.origin_x = 2.0;
   EXPECT_THROW(m.pasteCosts(w, std::vector<int8_t>(7, 90)), std::invalid_argument);
 }
+
+TEST(GlobalPlanner, BackOffTurnsToFaceTheWayOnAndStaysClear) {
+  PlannerConfig c;
+  PlanningMap m = flatMap(c);
+  addDisc(&m, 3.0, 0.0, 1.5);  // a tree just ahead of a vehicle facing +x
+  GlobalPlanner p(c.global, c.vehicle);
+  // Reversing with the wheels to the right turns the nose left (and left, right).
+  EXPECT_LT(p.backoffCurvature(m, {0, 0, 0}, 2.0, 0.0, 12.0), 0.0);  // the goal on the left
+  EXPECT_GT(p.backoffCurvature(m, {0, 0, 0}, 2.0, 0.0, -12.0), 0.0);  // on the right
+  EXPECT_EQ(p.backoffCurvature(m, {0, 0, 0}, 2.0, 12.0, 0.0), 0.0);  // straight on: no turn is better
+  // An arc whose rear would swing into a tree is not taken.
+  PlanningMap walled = flatMap(c);
+  addDisc(&walled, 3.0, 0.0, 1.5);
+  addDisc(&walled, -2.0, -2.2, 0.8);  // behind the vehicle on its right: the arc that turns the nose left
+  const double k = p.backoffCurvature(walled, {0, 0, 0}, 2.0, 0.0, 12.0);
+  EXPECT_GE(k, 0.0);
+  // Its swept footprint stays off lethal cells.
+  const auto fp = footprintCircles(c.vehicle);
+  for (double s = 0.25; s <= 2.0; s += 0.25) {
+    const double yaw = k * -s;
+    const Pose2 q = std::abs(k) < 1e-9 ? Pose2{-s, 0, 0} : Pose2{std::sin(yaw) / k, -(std::cos(yaw) - 1) / k, yaw};
+    EXPECT_GE(footprintClearance(walled, fp, q), 0.0) << s;
+  }
+  EXPECT_EQ(p.backoffCurvature(m, {0, 0, NAN}, 2.0, 0.0, 12.0), 0.0);  // a bad pose: straight
+}
+
+TEST(GlobalPlanner, BackOffTurnsOnlyOverGroundSeenAndNotLow) {
+  PlannerConfig c;
+  GlobalPlanner p(c.global, c.vehicle);
+  PlanningMap m = flatMap(c);
+  addDisc(&m, 3.0, 0.0, 1.5);
+  addPatch(&m, -4.0, -4.0, 0.5, -1.2, 90);  // mud behind on the right: where turning the nose left swings the rear
+  EXPECT_GE(p.backoffCurvature(m, {0, 0, 0}, 2.0, 0.0, 12.0), 0.0);
+  PlanningMap unseen = flatMap(c);
+  addDisc(&unseen, 3.0, 0.0, 1.5);
+  addPatch(&unseen, -4.0, -4.0, 0.5, -1.2, -1);  // unexplored there
+  EXPECT_GE(p.backoffCurvature(unseen, {0, 0, 0}, 2.0, 0.0, 12.0), 0.0);
+}

@@ -4,7 +4,8 @@
 of its own (a world of config/world.yaml with ``--steep-mounds`` mounds the motor cannot
 climb), draws the start-goal pairs from the world's ground truth (ssma_eval.navigate_pairs:
 the same pairs for every arm), and for each pair puts the vehicle at the start facing the
-goal (/sim/reset_vehicle), clears the mobility map (aware arm: nothing known in advance),
+goal (/sim/reset_vehicle), clears the aware arm's mobility map at the first goal (nothing known in
+advance; ``--map-memory goal``: at every goal, else it keeps what the earlier goals showed),
 sends the goal on the move_base action and waits for its result. The sim is in lockstep with
 the planner, which holds it at its first idle tick after a goal (``idle_hold``): the reset is
 stamped with that tick and the goal starts a settling second after it, so that every run drives
@@ -47,6 +48,10 @@ ARMS = {"aware": "costmap", "unaware": "none", "oracle": "ground_truth"}
 #: run repeats exactly; ``online``: ssl_node goes on training the head while driving, beside the
 #: sim (not in its lockstep), so the sim runs at real time and runs differ
 AWARE_MODELS = ("frozen", "online")
+#: what the aware arm's mobility map keeps between goals: ``goal`` (cleared at every goal: nothing
+#: known of the world at any start) or ``world`` (kept over a world's goals: what the vehicle saw
+#: on the earlier goals of the run, nothing before the first)
+MAP_MEMORIES = ("goal", "world")
 #: the online aware arm's sim runs at real time: an unthrottled sim outruns ssl_node and map_node
 AWARE_REAL_TIME_FACTOR = 1.0
 
@@ -69,6 +74,7 @@ class NavigateConfig:
     extractor: str = ""
     head: str = ""
     model: str = "frozen"  #: the aware arm's (AWARE_MODELS)
+    map_memory: str = "world"  #: the aware arm's (MAP_MEMORIES)
     planner_config: str = ""  #: "": config/planner.yaml
     #: s of sim time of an rviz snapshot (config/rviz/navigate.rviz) into out/snapshots; 0: none
     snapshot_time: float = 0.0
@@ -126,13 +132,14 @@ def launch_command(root: pathlib.Path, port: int, out: pathlib.Path, config: Nav
 class Driver:
     """The experiment's rospy side: resets, goals, their results."""
 
-    def __init__(self, env: dict[str, str], aware: bool):
+    def __init__(self, env: dict[str, str], aware: bool, clear_every_goal: bool = True):
         import rosgraph
 
         for key in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOSTNAME"):
             os.environ[key] = env[key]
         self._master = rosgraph.Master("/ssma_navigate", master_uri=env["ROS_MASTER_URI"])
         self._aware = aware
+        self._clear_every_goal = clear_every_goal
         self._lock = threading.Lock()
         self._sim_time = 0.0
 
@@ -218,17 +225,19 @@ class Driver:
             time.sleep(0.02)
         return None
 
-    def reset(self, pair: Pair, held: float | None) -> str:
+    def reset(self, pair: Pair, held: float | None, first: bool = True) -> str:
         """The vehicle to the pair's start: stamped with the ``held`` tick (the sim waits for its
         command, a period later), so that it happens now, at the same tick every run; without
-        one at once."""
+        one at once. The aware arm's map is cleared at the ``first`` goal (what the camera saw
+        where the vehicle was spawned is not the experiment's) and, unless kept over the world's
+        goals, at every one."""
         import rospy
 
         stamp = rospy.Time() if held is None else rospy.Time.from_sec(held)
         response = self._reset(random=False, x=pair.start_x, y=pair.start_y, yaw=pair.start_yaw, stamp=stamp)
         if not response.success:
             return response.message or "reset failed"
-        if self._aware:
+        if self._aware and (first or self._clear_every_goal):
             self._clear()
         return ""
 
@@ -386,7 +395,7 @@ def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> t
     say(f"ssma navigate: arm {config.arm}, world {config.seed}, roslaunch on port {port} -> {out}", flush=True)
     started = time.monotonic()
     runner.start()
-    driver = Driver(env, config.arm == "aware")
+    driver = Driver(env, config.arm == "aware", config.map_memory == "goal")
     goals: list[dict] = []
     error = None
     try:
@@ -410,7 +419,7 @@ def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> t
         ended = 0.0
         for i, pair in enumerate(pairs):
             held = driver.wait_held(ended, config.idle_hold)
-            why = driver.reset(pair, held)
+            why = driver.reset(pair, held, first=i == 0)
             if why:
                 raise RuntimeError(f"pair {i}: reset failed: {why}")
             reset_at = None if held is None else held + config.lockstep  # when the reset happened
@@ -438,6 +447,7 @@ def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> t
         "arm": config.arm,
         "costs": ARMS[config.arm],
         "model": config.model if config.arm == "aware" else None,
+        "map_memory": config.map_memory if config.arm == "aware" else None,
         "obstacles": "ground_truth",
         "heights": "ground_truth" if config.arm == "oracle" else "pitch while driving",
         "world_seed": config.seed,
@@ -481,6 +491,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=NavigateConfig.model,
         help="aware arm: frozen (the head as trained, the sim in lockstep with the camera chain: runs repeat "
         "exactly) or online (ssl_node goes on training, at real time: runs differ); default %(default)s",
+    )
+    parser.add_argument(
+        "--map-memory",
+        choices=MAP_MEMORIES,
+        default=NavigateConfig.map_memory,
+        help="aware arm: the mobility map cleared at every goal (goal) or kept over the world's goals (world); "
+        "default %(default)s",
     )
     parser.add_argument("--planner-config", default="", help="planner_node's parameters (default config/planner.yaml)")
     parser.add_argument(
@@ -527,6 +544,7 @@ def main_config(args: argparse.Namespace) -> NavigateConfig:
         extractor=str(pathlib.Path(args.extractor).resolve()) if args.extractor else "",
         head=head,
         model=args.model,
+        map_memory=args.map_memory,
         planner_config=str(pathlib.Path(args.planner_config).resolve()) if args.planner_config else "",
         snapshot_time=max(0.0, args.snapshot_time),
         record_planning=args.record_planning,

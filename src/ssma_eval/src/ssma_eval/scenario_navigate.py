@@ -6,7 +6,8 @@ pairs for every arm: ssma_eval.navigate_pairs on the world's ground truth; navig
 sim's bag, the logs); then ``ssma navigate-summary`` pools them (``navigate/navigation.json``,
 ``navigate/navigation.png``). The aware arm starts from the stage's checkpoints: the LSTM, the
 supervised CNN's frozen feature extractor and the self-supervised head of the ssl world (nothing
-of the evaluation world is known in advance: its map is cleared at every goal).
+of the evaluation world is known in advance: its map is cleared at the first goal, then keeps what
+the vehicle saw on the world's earlier goals: ``ssma navigate --map-memory``).
 
 Here: those steps (:func:`navigate_steps`), the pooled figures with the issue's targets
 (:func:`navigation_summary`, summary.json's ``navigation``) and the plot (:func:`plot_navigation`).

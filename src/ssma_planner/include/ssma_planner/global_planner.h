@@ -58,6 +58,15 @@ class GlobalPlanner {
   /// than the clearance; npos when none.
   size_t firstBlocked(const PlanningMap& map, const std::vector<Pose2>& path, size_t from, double length) const;
 
+  /// How to back off `distance` m from `pose` (a stop before ground the vehicle cannot take, or
+  /// no forward way from here): the curvature (1/m; its sign is the steering's) of the reverse
+  /// arc, straight or at the minimum turning radius either way, whose swept footprint stays off
+  /// lethal cells (a turning one also over seen ground that is not low) and that costs least: its own per-metre cost plus the heuristic to the goal
+  /// from `look_ahead` m ahead of where it ends (a forward lattice then finds the way it faces).
+  /// Straight when no arc is clear or none leads anywhere (the way the vehicle came is).
+  double backoffCurvature(const PlanningMap& map, const Pose2& pose, double distance, double goal_x, double goal_y,
+                          double look_ahead = 2.0);
+
   const GlobalConfig& config() const { return config_; }
   static constexpr size_t npos = std::numeric_limits<size_t>::max();
 

@@ -33,8 +33,12 @@ struct PlannerNodeConfig {
   double unreachable_timeout = 10.0;  //!< s without a global plan before the goal is aborted
   bool publish_passes = true;      //!< planner/tilt_paths/* (one Path per pass)
   /// After a stop at a slope beyond the vehicle, or when no forward path leaves the pose, the
-  /// vehicle backs off straight this far (m) at backoff_speed (m/s) before it replans.
+  /// vehicle backs off this far (m) at backoff_speed (m/s) before it replans.
   double backoff_distance = 2.0;
+  /// The back-off turns (GlobalPlanner::backoffCurvature: straight or at the minimum turning
+  /// radius, the clear arc that ends facing the cheapest way to the goal); false: straight (on
+  /// the navigate stage's 20 goals turning was no better: docs/experiments.md).
+  bool backoff_turns = false;
   /// A simulator ground-truth folder (its terrain.yaml and terrain_height.png) whose ground
   /// heights the planner knows in advance: the oracle's; "" none (slopes are found by the
   /// pitch while driving). Read once it exists (the simulator writes it as it starts).

@@ -497,9 +497,9 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
   }
   if (backoff_.active) {
     const double moved = std::hypot(pose.x - backoff_.x, pose.y - backoff_.y);
-    if (moved < c.backoff_distance &&
+    if (moved < backoff_.chord &&
         (t - backoff_.since).toSec() < 4.0 * c.backoff_distance / c.backoff_speed) {
-      publishCommand(t, ssma_msgs::DriveCommand::SPEED, -c.backoff_speed, 0.0, 0.0, -1);
+      publishCommand(t, ssma_msgs::DriveCommand::SPEED, -c.backoff_speed, backoff_.steering, 0.0, -1);
       last_command_speed_ = -c.backoff_speed;
       state_ = "backoff";
       return;
@@ -639,9 +639,13 @@ void PlannerNode::markAheadAndBackOff(const ros::Time& t, const Pose2& pose, dou
 }
 
 void PlannerNode::startBackoff(const ros::Time& t, const Pose2& pose, const char* why) {
-  backoff_ = {true, pose.x, pose.y, t};
+  const double d = params_.node.backoff_distance;
+  const double k = params_.node.backoff_turns && goal_ ? global_.backoffCurvature(map_, pose, d, goal_->x, goal_->y) : 0.0;
+  const double chord = std::abs(k) > 1e-9 ? std::abs(2.0 * std::sin(0.5 * k * d) / k) : d;
+  backoff_ = {true, pose.x, pose.y, t, std::atan(params_.planner.vehicle.wheelbase * k), chord - 1e-3};
   ++counts_["backoffs"];
-  ROS_INFO("planner: backing off %.1f m: %s", params_.node.backoff_distance, why);
+  if (k != 0.0) ++counts_["backoffs_turning"];
+  ROS_INFO("planner: backing off %.1f m%s: %s", d, k > 0 ? " steering left" : (k < 0 ? " steering right" : ""), why);
   tilt_.reset();
 }
 
@@ -731,7 +735,7 @@ void PlannerNode::publishDiagnostics(const ros::Time& t) {
   kv("stuck_events", std::to_string(recovery_.stuckEvents()));
   kv("recoveries", std::to_string(recovery_.recoveries()));
   for (const char* k : {"goals_accepted", "goals_refused", "goals_reached", "goals_aborted", "replans", "plan_failures",
-                        "paths_replaced", "path_blocked", "path_deviations", "backoffs", "stops_slope", "stops_low_ground", "stops_collision", "stale_costmap_ticks",
+                        "paths_replaced", "path_blocked", "path_deviations", "backoffs", "backoffs_turning", "stops_slope", "stops_low_ground", "stops_collision", "stale_costmap_ticks",
                         "pose_lost", "dropped_nan_odometry", "dropped_bad_costmap", "dropped_costmap_frame",
                         "dropped_bad_terrain_grid", "time_jumped_back"})
     kv(k, std::to_string(counts_[k]));

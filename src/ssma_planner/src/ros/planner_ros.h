@@ -152,6 +152,8 @@ class PlannerNode {
     bool active = false;
     double x = 0, y = 0;
     ros::Time since;
+    double steering = 0.0;  //!< rad, of the reverse arc
+    double chord = 0.0;     //!< m from the start the arc ends at
   } backoff_;
   void startBackoff(const ros::Time& t, const Pose2& pose, const char* why);
   /// A stop before ground the vehicle cannot take: marks it lethal (all of a box ahead, or its
