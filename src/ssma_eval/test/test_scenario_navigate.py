@@ -154,7 +154,7 @@ def test_the_aware_map_is_cleared_at_the_first_goal_and_kept_over_the_world_unle
         driver = Driver(env, aware, memory == "goal")
         goal, calls = [0], []
         driver._reset = lambda **kw: SimpleNamespace(success=True, message="")
-        driver._clear = lambda: calls.append(goal[0])
+        driver._clear = lambda goal=goal, calls=calls: calls.append(goal[0])
         for i in range(3):
             goal[0] = i
             assert driver.reset(pair, None, first=i == 0) == ""
