@@ -37,10 +37,11 @@ def a_goal(pair, result, path_m, time_s, traction=0, torque=0):
     }
 
 
-def write_run(folder, arm, seed, goals):
+def write_run(folder, arm, seed, goals, **extra):
     d = folder / f"{arm}-{seed}"
     d.mkdir(parents=True)
     record = {"arm": arm, "world_seed": seed, "obstacles": "ground_truth", "steep_mounds": 4, "goal_timeout_s": 150.0}
+    record.update(extra)
     record.update({"wall_s": 10.0, "error": None, "goals": goals, "figures": arm_figures(goals)})
     (d / "navigate.json").write_text(json.dumps(record))
 
@@ -110,13 +111,15 @@ def test_targets_not_measurable_without_the_arms():
 
 def test_plot_and_report_section(tmp_path):
     write_run(tmp_path / "navigate", "unaware", 31, [a_goal(0, "aborted", 30, 90, traction=2)])
-    write_run(tmp_path / "navigate", "aware", 31, [a_goal(0, "reached", 60, 48.0)])
+    write_run(tmp_path / "navigate", "aware", 31, [a_goal(0, "reached", 60, 48.0)], map_memory="world")
     s = navigation_summary(tmp_path / "navigate")
+    assert s["aware"]["map_memory"] == ["world"]
     png = plot_navigation(tmp_path / "navigate", s, tmp_path / "navigate" / "navigation.png")
     assert png.is_file() and png.stat().st_size > 10000
     text = "\n".join(navigate_section(tmp_path, s))
     assert "| unaware | 0/1 | 0.0 | 66.67 |" in text and "| aware | 1/1 | 100.0 | 0.00 |" in text
     assert "navigate/navigation.png" in text and "not measurable" in text
+    assert "cleared at a world's first goal, then kept over its goals" in text
     assert navigate_section(tmp_path, None)[-1].startswith("Not produced")
 
 

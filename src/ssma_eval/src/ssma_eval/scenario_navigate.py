@@ -140,6 +140,8 @@ def navigation_summary(folder: pathlib.Path) -> dict | None:
         goals = [g for r in mine for g in (r.get("goals") or []) if "nogo" in g]
         figures = arm_figures(goals)
         figures["costs"] = ARMS[arm]
+        if arm == "aware":  # records from before --map-memory cleared the map at every goal
+            figures["map_memory"] = sorted({r.get("map_memory") or "goal" for r in mine})
         figures["worlds"] = {
             str(r.get("world_seed")): {**(r.get("figures") or {}), "wall_s": r.get("wall_s"), "error": r.get("error")}
             for r in mine

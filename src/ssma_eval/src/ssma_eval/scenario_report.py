@@ -210,13 +210,18 @@ def navigate_section(run_dir: pathlib.Path, nav: dict | None) -> list[str]:
     if not nav:
         return r + ["Not produced (see the navigate stage).\n"]
     seeds = nav.get("world_seeds") or []
+    memory = (nav.get("aware") or {}).get("map_memory") or ["goal"]
+    kept = {
+        ("goal",): "cleared at every goal",
+        ("world",): "cleared at a world's first goal, then kept over its goals",
+    }.get(tuple(memory), "map memory " + ", ".join(memory))
     r.append(
         f"{nav.get('pairs_per_world')} seeded start-goal pairs on each evaluation world {seeds} (with "
         f"{nav.get('steep_mounds')} mounds the motor cannot climb), each 40-60 m apart with the straight line "
         "over low-mobility ground, driven by the same planner (Hybrid A* + a timed elastic band in 9 tilt "
         "passes) with three costmaps: *unaware* none (obstacles only: the paper's navigation), *oracle* the "
         "ground-truth classes, *aware* the online combined model's map (camera + proprioception, built while "
-        "driving, cleared at every goal). Obstacles: "
+        f"driving, {kept}). Obstacles: "
         f"{', '.join(nav.get('obstacles') or [])}. A stuck vehicle frees itself as the collection driver "
         "does; a goal is aborted when the recovery gives up, after 10 s without a plan, or after "
         f"{_num(nav.get('goal_timeout_s'), '{:.0f}')} s. No-Go events (the labeler's rule on the sim's bag) per km "
