@@ -55,6 +55,7 @@ void VoConfig::validate() const {
   check(init_min_points >= 8 && init_min_points <= max_features, "init_min_points", "in [8, max_features]");
   check(min_triangulation_deg > 0 && min_triangulation_deg < 45, "min_triangulation_deg", "in (0, 45) deg");
   check(still_px >= 0 && still_px < init_parallax_px, "still_px", "in [0, init_parallax_px)");
+  check(init_wheel_ratio >= 0 && init_wheel_ratio <= 100, "init_wheel_ratio", "in [0, 100]");
   check(keyframe_parallax_px > 0 && keyframe_parallax_px <= 200, "keyframe_parallax_px", "in (0, 200] px");
   check(keyframe_tracked_ratio > 0 && keyframe_tracked_ratio < 1, "keyframe_tracked_ratio", "in (0, 1)");
   check(keyframe_max_interval > 0 && keyframe_max_interval <= 60, "keyframe_max_interval", "in (0, 60] s");

@@ -58,6 +58,7 @@ VoConfig loadVoConfig(const YAML::Node& root, const std::set<std::string>& other
   r.number("min_triangulation_deg", &c.min_triangulation_deg, 0.01, 44.0);
   r.number("still_px", &c.still_px, 0.0, 20.0);
   below("still_px", c.still_px, "init_parallax_px", c.init_parallax_px, false);
+  r.number("init_wheel_ratio", &c.init_wheel_ratio, 0.0, 100.0);
 
   // Keyframes and the bundle adjustment.
   r.positive("keyframe_parallax_px", &c.keyframe_parallax_px, 200.0);

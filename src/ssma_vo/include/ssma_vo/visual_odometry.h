@@ -48,6 +48,10 @@ struct VoConfig {
   int init_min_points = 50;          //!< triangulated points a map starts with
   double min_triangulation_deg = 0.5;//!< ray angle of a new point
   double still_px = 0.3;             //!< median flow below which the camera did not move
+  /// A start whose scaled motion is beyond this times the wheels' distance since its
+  /// reference (+ 0.2 m) is refused: the wheels slip, so they may say more than the ground
+  /// moved, never much less (0: no check; needs the wheel speed).
+  double init_wheel_ratio = 1.5;
 
   double keyframe_parallax_px = 14;  //!< median flow since the last keyframe for a new one
   double keyframe_tracked_ratio = 0.6; //!< or: fewer tracked map points than this share
@@ -127,6 +131,7 @@ struct FrameResult {
 struct VoStats {
   long frames = 0, tracking = 0, still = 0, initializing = 0, lost = 0, rejected = 0;
   long keyframes = 0, initialisations = 0, tracking_losses = 0;
+  long starts_beyond_wheels = 0;  //!< starts refused by init_wheel_ratio
   std::map<std::string, long> issues;  //!< frames per issue kind ("black frame", ...)
   double total_ms = 0;
 };

@@ -174,7 +174,8 @@ void writeStatsJson(std::ostream& out, const RunFigures& f) {
       << ", \"initializing\": " << s.initializing << ", \"lost\": " << s.lost << ", \"rejected\": " << s.rejected
       << "},\n";
   out << "  \"keyframes\": " << s.keyframes << ",\n  \"initialisations\": " << s.initialisations
-      << ",\n  \"tracking_losses\": " << s.tracking_losses << ",\n  \"issues\": {";
+      << ",\n  \"tracking_losses\": " << s.tracking_losses
+      << ",\n  \"starts_beyond_wheels\": " << s.starts_beyond_wheels << ",\n  \"issues\": {";
   bool first = true;
   for (const auto& [kind, n] : s.issues) {
     out << (first ? "" : ", ") << jsonString(kind) << ": " << n;
