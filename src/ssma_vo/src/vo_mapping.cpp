@@ -139,13 +139,13 @@ bool VisualOdometry::Impl::tryInitialise(double stamp, Eigen::Isometry3d* now) {
     if (flow > 4 * config.init_parallax_px * px_scale) resetMap(pose);
     return false;
   }
-  const double scale = initialScale(tv.points, odometer - reference_odometer);
+  const double wheels = odometer - reference_odometer;
+  const double scale = initialScale(tv.points, wheels);
   if (kDebug) std::fprintf(stderr, "init: two-view ok %d points %zu parallax %.2f scale %.3f\n", tv.ok, tv.points.size(), tv.median_parallax_deg, scale);
   // The wheels slip, so they may say more than the ground moved, never much less: a start
   // whose scaled motion is far beyond the wheels' distance has a wrong scale (eval-32 of
   // run 22: a two-view start at 0.9 deg of parallax, 20 times the ground's motion after it).
   const double moved = scale * tv.first_to_second.translation().norm();
-  const double wheels = odometer - reference_odometer;
   const bool beyond_wheels = config.init_wheel_ratio > 0 && wheel_seen && moved > config.init_wheel_ratio * wheels + 0.2;
   if (kDebug && beyond_wheels) std::fprintf(stderr, "init: scaled motion %.2f m beyond the wheels' %.2f m\n", moved, wheels);
   if (!std::isfinite(scale) || scale <= 0 || beyond_wheels) {

@@ -1,5 +1,5 @@
 // The visual odometry on a rendered ground plane with known motion: metric scale from the
-// camera height, pose error, initialisation without the ground (essential matrix), bad frames.
+// camera height, pose error, initialisation without the ground (essential matrix), a start beyond the wheels, bad frames.
 #include <gtest/gtest.h>
 
 #include "ssma_vo/visual_odometry.h"
@@ -171,4 +171,22 @@ TEST(VisualOdometry, RefusesBadIntrinsicsAndConfig) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("window"), std::string::npos) << e.what();
   }
+}
+
+TEST(VisualOdometry, AStartBeyondTheWheelsIsRefused) {
+  // The wheels say a tenth of the motion: a two-view start scaled by the ground moves ten times
+  // their distance, and is refused while the check is on (init_wheel_ratio), taken when off.
+  const PinholeCamera cam = test::simCamera();
+  const test::GroundScene scene(cam);
+  VoConfig config = simConfig();
+  config.ground_max_depth = 5.0;  // no ground corner within 2.5 m (the view starts at 2.65 m) to start on one frame
+  VisualOdometry checked(cam, config);
+  run(checked, scene, arc(40, 1.0, 0.0), config, 0.1);
+  config.init_wheel_ratio = 0.0;
+  VisualOdometry unchecked(cam, config);
+  run(unchecked, scene, arc(40, 1.0, 0.0), config, 0.1);
+  EXPECT_GT(checked.stats().starts_beyond_wheels, 0);
+  EXPECT_EQ(checked.stats().initialisations, 0);
+  EXPECT_EQ(unchecked.stats().starts_beyond_wheels, 0);
+  EXPECT_GE(unchecked.stats().initialisations, 1);
 }
