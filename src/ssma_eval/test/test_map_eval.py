@@ -4,6 +4,7 @@ accounting, and the replay of a small estimates bag through map_replay.launch in
 three real map_nodes."""
 
 import json
+import math
 import os
 import pathlib
 import shutil
@@ -233,6 +234,47 @@ def test_camera_frames_in_a_gap_of_the_bags_tf_are_not_segmented():
     assert segmented == [round(0.05 + k * 0.1, 6) for k in [*range(0, 20), *range(50, 60)]]
     assert writer.in_tf_gap == {"frames": 30, "estimates": 0}
     assert not writer._in_tf_gap(1.01) and writer._in_tf_gap(3.0) and not writer._in_tf_gap(5.5)
+
+
+def test_poses_of_a_file_replace_the_bags_odom_to_base_link(tmp_path):
+    """map-eval --poses: each odom -> base_link the bag has is set to the file's pose at its
+    stamp (other transforms kept); a /tf message at a stamp the file has no pose for is not
+    written, and counted."""
+    import rospy
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+
+    from ssma_eval.estimates_bag import EstimatesConfig, _Writer
+    from ssma_learning.pose_file import PoseFile
+
+    written = []
+
+    class Sink:
+        def write(self, topic, msg, t, connection_header=None):
+            written.append((topic, t.to_sec(), msg))
+
+    class NoEstimate:
+        def estimate(self):
+            return None
+
+    def tf(parent, child, t, x):
+        m = TransformStamped()
+        m.header.frame_id, m.child_frame_id, m.header.stamp = parent, child, rospy.Time.from_sec(t)
+        m.transform.translation.x, m.transform.rotation.w = x, 1.0
+        return m
+
+    poses = tmp_path / "poses.txt"
+    poses.write_text("1.0 10 20 0.5 0 0 0 1\n1.4 12 20 0.5 0 0 0.7071068 0.7071068\n")
+    writer = _Writer(Sink(), NoEstimate(), {}, {}, EstimatesConfig(), "map", PoseFile(poses))
+    for t in (1.25, 2.5):
+        msg = TFMessage([tf("odom", "base_link", t, 99.0), tf("base_link", "wheel_front_left", t, 0.3)])
+        writer.add(t, "/tf", msg, rospy.Time.from_sec(t), None)
+    assert [(topic, t) for topic, t, _ in written] == [("/tf", 1.25)]
+    base, wheel = written[0][2].transforms
+    assert (base.transform.translation.x, base.transform.translation.y) == pytest.approx((11.25, 20.0))
+    assert base.transform.rotation.z == pytest.approx(math.sin(0.625 * math.pi / 4), abs=1e-6)  # 5/8 of 90 deg
+    assert wheel.transform.translation.x == 0.3
+    assert writer.tf_without_pose == 1 and writer.tf_stamps == [1.25]
 
 
 def test_input_accounting_counts_dropped_and_skipped():

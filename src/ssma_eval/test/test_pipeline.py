@@ -17,6 +17,7 @@ from ssma_eval.scenario_report import (  # noqa: E402
     pose_gap_words,
     retrained_words,
     table2_markdown,
+    vo_learning_verdicts,
     write_report,
 )
 from ssma_eval.scenario_results import (  # noqa: E402
@@ -122,6 +123,51 @@ def test_results_are_gathered_from_the_stage_outputs(tmp_path):
     assert collect_results(tmp_path / "nothing") == {}
 
 
+def test_the_learning_on_vo_poses_sits_beside_the_ground_truths(tmp_path):
+    """table2_vo: Table 2's shape, the cnn and lstm columns the ground-truth run's (they use no
+    pose), combined from ssl_vo; table3_vo from map_vo; the report sets both side by side with
+    the verdicts of issue 18's targets."""
+    seg = {"classes": {c: {"recall": 80.0} for c in ("low", "medium", "high")}, "mean_recall": 80.0}
+    write(tmp_path / "cnn/metrics.json", {"full": seg, "weak": seg})
+    write(tmp_path / "ssl/metrics.json", {"full": {"low": 95, "medium": 94, "high": 93}, "weak": seg})
+    write(tmp_path / "ssl_vo/metrics.json", {"full": {"low": 93, "medium": 92, "high": 91}, "weak": seg})
+    write(tmp_path / "map/table3.json", {"combined": {"low": 0.01, "medium": 0.02, "high": 0.03, "mean": 0.02}})
+    write(tmp_path / "map_vo/table3.json", {"combined": {"low": 0.05, "medium": 0.06, "high": 0.07, "mean": 0.06}})
+    figures = {"poses": 6000, "anchors": 3, "resets": 2, "path_m": 410.5, "position_rmse_m": 1.2, "position_max_m": 3.4}
+    write(tmp_path / "poses_vo/ssl-21/poses.json", {**figures, "est": "x"})
+    out = collect_results(tmp_path)
+    assert out["table2_vo"]["full"]["cnn"] == out["table2"]["full"]["cnn"]
+    assert out["table2_vo"]["full"]["combined"]["mean"] == 92.0 and out["table2"]["full"]["combined"]["mean"] == 94.0
+    assert out["table3_vo"]["combined"]["mean"] == 0.06 and out["vo_poses"] == {"ssl-21": figures}
+    summary = {"config": json.loads(json.dumps(PipelineConfig().__dict__)), "stages": {}, "wall_time_s": 1.0, **out}
+    assert vo_learning_verdicts(summary) == {"table2_points": False, "table3_combined": False}
+    text = write_report(tmp_path, summary).read_text()
+    section = text[text.index("## The learning on visual odometry's poses") :]
+    assert "| Table 2 combined, full masks (recall %) | 95.00 / 93.00 | 94.00 / 92.00" in section
+    assert "| Table 3 combined map (error) | 0.010 / 0.050 |" in section
+    assert "| ssl-21 | 410.5 | 3 (2) | 1.20 | 3.40 |" in section
+    assert "not met" in section
+    summary["table2_vo"]["full"]["combined"]["mean"] = 93.5
+    summary["table3_vo"]["combined"]["mean"] = 0.05
+    assert vo_learning_verdicts(summary) == {"table2_points": True, "table3_combined": True}
+    del summary["table3_vo"]
+    assert vo_learning_verdicts(summary)["table3_combined"] is None
+
+
+def test_poses_choose_the_stages(tmp_path, monkeypatch):
+    monkeypatch.setenv("SSMA_ROOT", str(pathlib.Path(__file__).resolve().parents[3]))
+    assert parse().poses == "both" and parse("--poses", "vo").poses == "vo"
+    with pytest.raises(SystemExit):
+        parse("--poses", "slam")
+    only_vo = Stages(PipelineConfig(poses="vo"), tmp_path)
+    assert not only_vo.ssl() and "--poses vo" in only_vo.status["ssl"]["reason"]
+    assert not only_vo.map() and "--poses vo" in only_vo.status["map"]["reason"]
+    only_gt = Stages(PipelineConfig(poses="gt"), tmp_path)
+    assert not only_gt.vo_learning() and only_gt.status["vo-learning"]["reason"] == "--poses gt"
+    both = Stages(PipelineConfig(), tmp_path)
+    assert not both.vo_learning() and "the ssl world" in both.status["vo-learning"]["reason"]
+
+
 def test_stages_skip_without_inputs_and_record_failures(tmp_path, monkeypatch):
     monkeypatch.setenv("SSMA_ROOT", str(pathlib.Path(__file__).resolve().parents[3]))
     stages = Stages(PipelineConfig(), tmp_path)
@@ -150,7 +196,7 @@ def test_report_says_what_is_missing(tmp_path):
     text = write_report(tmp_path, summary).read_text()
     assert "| cnn | skipped | 0 | r |" in text
     assert "| train-11 | 11 | 100 | 2 |" in text
-    assert text.count("Not produced") == 5  # Tables 1, 2 and 3, the visual odometry, the navigation
+    assert text.count("Not produced") == 6  # Tables 1, 2 and 3, the visual odometry (alone, learning), the navigation
 
 
 def test_the_pipeline_module_keeps_its_names_and_the_command():

@@ -133,3 +133,44 @@ def test_bad_input_is_refused_by_name(drive):
     assert res.returncode == 2 and "min_share" in res.stderr
     res, _ = train_ssl(drive, "bad", drive["run"], extra=("--curve-frames", "-1"))
     assert res.returncode == 2 and "--curve-frames" in res.stderr
+
+
+def _odometry_tum(bag_path: pathlib.Path, until: float | None = None) -> str:
+    """The bag's /ground_truth/odom as TUM lines (up to ``until`` s of its stamps)."""
+    import rosbag
+
+    lines = []
+    with rosbag.Bag(str(bag_path)) as bag:
+        for _, msg, _ in bag.read_messages(topics=["/ground_truth/odom"]):
+            t, p = msg.header.stamp.to_sec(), msg.pose.pose
+            if until is None or t <= until:
+                o = p.orientation
+                lines.append(f"{t:.9f} {p.position.x} {p.position.y} {p.position.z} {o.x} {o.y} {o.z} {o.w}\n")
+    return "".join(lines)
+
+
+def test_poses_of_a_file_replace_the_bags_odometry(drive):
+    """--poses: the same poses in a file label exactly what the bag's odometry labels; a file
+    that stops half-way labels only the first half (the rest of the odometry is dropped)."""
+    bag = drive["run"] / "collect.bag"
+    full, half = drive["root"] / "poses_full.txt", drive["root"] / "poses_half.txt"
+    full.write_text(_odometry_tum(bag))
+    stamps = np.loadtxt(full)[:, 0]
+    half.write_text(_odometry_tum(bag, until=float(stamps[0] + 0.5 * (stamps[-1] - stamps[0]))))
+    extra = ("--labels", "ground-truth", "--steps-per-frame", "1", "--eval-every", "60", "--curve-frames", "5")
+    runs = {}
+    for name, poses in (("odom", None), ("full", full), ("half", half)):
+        res, m = train_ssl(drive, f"poses_{name}", drive["run"], extra=extra + (("--poses", poses) if poses else ()))
+        assert res.returncode == 0, res.stderr[-3000:]
+        runs[name] = m
+    odom, same, cut = runs["odom"], runs["full"], runs["half"]
+    assert same["labels"]["pixels"] == odom["labels"]["pixels"] and same["train"]["frames"] == odom["train"]["frames"]
+    assert same["poses"] == [str(full)] and odom["poses"] == "/ground_truth/odom"
+    assert same["labels"]["poses_missing"] == 0 < cut["labels"]["poses_missing"]
+    assert 0 < cut["train"]["frames"] < 0.75 * odom["train"]["frames"]
+    bad = drive["root"] / "poses_bad.txt"
+    bad.write_text("1 2 3\n")
+    res, _ = train_ssl(drive, "poses_bad", drive["run"], extra=("--poses", bad))
+    assert res.returncode == 2 and f"{bad}:1: 3 fields" in res.stderr
+    res, _ = train_ssl(drive, "poses_bad", drive["run"], extra=("--poses", full, full))
+    assert res.returncode == 2 and "--poses: 2 files for 1 RUNs" in res.stderr

@@ -38,6 +38,7 @@ COMMANDS = (
     Command("vo", "ssma_eval.vo_command", "monocular visual odometry over a KITTI or TUM folder: a TUM trajectory"),
     Command("vo-export", "ssma_eval.vo_export", "a bag's camera frames in the KITTI layout, with ground truth"),
     Command("vo-eval", "ssma_eval.vo_eval", "APE (SE(3), Sim(3)) and RPE per 10 m of a TUM trajectory (evo)"),
+    Command("vo-poses", "ssma_eval.vo_poses", "a VO trajectory as base_link poses for train-ssl/map-eval --poses"),
     Command("navigate", "ssma_eval.navigate", "one arm of the navigation experiment: goals reached, No-Go per km"),
     Command("navigate-summary", "ssma_eval.navigate_summary", "the navigation arms pooled: navigation.json, .png"),
     Command("score-lstm", "ssma_learning.offline.lstm_score_command", "LSTM estimates of drives against ground truth"),

@@ -120,12 +120,15 @@ class EstimatesResult:
 class _Writer:
     """The estimates of a stream of stamp-ordered messages, written to ``out``."""
 
-    def __init__(self, out, estimator, models: dict, projectors: dict, config: EstimatesConfig, map_frame: str):
+    def __init__(
+        self, out, estimator, models: dict, projectors: dict, config: EstimatesConfig, map_frame: str, poses=None
+    ):
         self.out, self.estimator, self.models, self.projectors = out, estimator, models, projectors
-        self.config, self.map_frame = config, map_frame
+        self.config, self.map_frame, self.poses = config, map_frame, poses
         self.track = _TfTrack()
         self.counts = {"/tf": 0, "/tf_static": 0, PROPRIO_TOPIC: 0, **{t: 0 for t in VISUAL_TOPICS.values()}}
         self.in_tf_gap = {"frames": 0, "estimates": 0}
+        self.tf_without_pose = 0  #: /tf messages left out: the --poses file has no pose at their stamp
         self.tf_stamps: list[float] = []  # of every /tf message so far (stamp order)
         self.unbracketed: list[tuple] = []  # (stamp, msg) of frames newer than the newest /tf
         self.pending: list[tuple] = []  # (stamp, image) of frames waiting for the CNN
@@ -162,6 +165,9 @@ class _Writer:
             self.track.add(msg, True)
             self._write(topic, msg, t.to_sec(), header)
         elif topic == "/tf":
+            if self.poses is not None and not self._replace_base(msg):
+                self.tf_without_pose += 1
+                return
             self.tf_stamps.append(stamp)
             while self.unbracketed and self.unbracketed[0][0] <= stamp:
                 frame_stamp, image = self.unbracketed.pop(0)
@@ -188,6 +194,22 @@ class _Writer:
                 self.in_tf_gap["frames"] += 1  # in a gap whatever comes next
             else:
                 self.unbracketed.append((stamp, msg))  # until the next /tf tells
+
+    def _replace_base(self, msg) -> bool:
+        """odom -> base_link of a /tf message set to the --poses file's pose at its stamp;
+        False when the file has none there (the message is not written)."""
+        for tf in msg.transforms:
+            if tf.header.frame_id.lstrip("/") != self.config.proprio_frame or tf.child_frame_id.lstrip("/") != (
+                self.config.base_frame
+            ):
+                continue
+            pose = self.poses.at(tf.header.stamp.to_sec())
+            if pose is None:
+                return False
+            (x, y, z), (qx, qy, qz, qw) = pose
+            t, r = tf.transform.translation, tf.transform.rotation
+            t.x, t.y, t.z, r.x, r.y, r.z, r.w = map(float, (x, y, z, qx, qy, qz, qw))
+        return True
 
     def _in_tf_gap(self, stamp: float) -> bool:
         """Whether the /tf messages on either side of ``stamp`` are more than max_tf_gap s
@@ -258,9 +280,12 @@ def write_estimates_bag(
     config: EstimatesConfig | None = None,
     map_frame: str = "map",
     progress=None,
+    poses=None,
 ) -> EstimatesResult:
     """Writes ``out_bag`` from ``collect_bag``; ``segmenters`` maps "cnn" and "combined" to
-    checkpoints. ``progress(bag_time, start, end)`` is called about every 10 s of bag time."""
+    checkpoints; ``poses`` (a :class:`ssma_learning.pose_file.PoseFile`): odom -> base_link from
+    it instead of the bag's (a /tf message at a stamp it has no pose for is left out).
+    ``progress(bag_time, start, end)`` is called about every 10 s of bag time."""
     import rosbag
 
     from ssma_learning.bev import BevProjector
@@ -302,7 +327,7 @@ def write_estimates_bag(
             # The bag's messages are of classes generated from its own definitions; tf2 warns
             # that they are not geometry_msgs' and then reads them just the same.
             warnings.filterwarnings("ignore", message="(translation|rotation) should be of type")
-            writer = _Writer(out, estimator, models, projectors, config, map_frame)
+            writer = _Writer(out, estimator, models, projectors, config, map_frame, poses)
             messages = src.read_messages(topics=topics, return_connection_header=True)
             for stamp, topic, msg, t, header in stamp_order(messages, config.max_lag, late):
                 writer.add(stamp, topic, msg, t, header)
@@ -314,7 +339,7 @@ def write_estimates_bag(
         tmp.unlink(missing_ok=True)
         raise EstimatesError(f"{collect_bag}: cannot replay ({type(err).__name__}: {err})") from err
     tmp.replace(out_bag)
-    counts = dict(writer.counts, late=late, in_tf_gap=writer.in_tf_gap)
+    counts = dict(writer.counts, late=late, in_tf_gap=writer.in_tf_gap, tf_without_pose=writer.tf_without_pose)
     if counts[PROPRIO_TOPIC] == 0:
         print(f"ssma map-eval: warning: no LSTM estimate from {collect_bag} (too short?)", file=sys.stderr)
     return EstimatesResult(

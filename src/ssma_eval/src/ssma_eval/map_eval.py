@@ -105,6 +105,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="replay an existing DIR/estimates.bag (same checkpoints) instead of writing it again",
     )
+    parser.add_argument(
+        "--poses",
+        type=pathlib.Path,
+        metavar="TUM",
+        help="base_link's poses in odom (TUM: t x y z qx qy qz qw, e.g. ssma vo-poses' visual odometry) "
+        "in place of the bag's odom -> base_link transforms",
+    )
     parser.add_argument("--delete-bag", action="store_true", help="remove DIR/estimates.bag when done")
     parser.add_argument(
         "--snapshots",
@@ -122,6 +129,8 @@ def _check_inputs(args: argparse.Namespace) -> None:
     for flag, path in (("--lstm", args.lstm), ("--cnn", args.cnn), ("--combined-cnn", args.combined_cnn)):
         if not path.is_file():
             raise MapEvalError(f"{flag} {path}: no such checkpoint file")
+    if getattr(args, "poses", None) is not None and not args.poses.is_file():
+        raise MapEvalError(f"--poses {args.poses}: no such pose file")
     if args.threads < 1 or not (args.visual_rate > 0):
         raise MapEvalError("--threads and --visual-rate must be > 0")
 
@@ -162,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
             "run": str(args.run_dir.resolve()),
             "checkpoints": {"lstm": str(args.lstm), "cnn": str(args.cnn), "combined_cnn": str(args.combined_cnn)},
             "visual_rate_hz": info["visual_rate"],
+            "poses": str(args.poses) if getattr(args, "poses", None) else "bag",
             "replay": "lockstep",
             "input_counts": accounting,
             "trees": tree_stats(diagnostics),
@@ -213,6 +223,7 @@ def _inputs(args: argparse.Namespace) -> dict:
         "cnn": ident(args.cnn),
         "combined_cnn": ident(args.combined_cnn),
         "visual_rate": args.visual_rate,
+        **({"poses": ident(args.poses)} if getattr(args, "poses", None) else {}),
     }
 
 
@@ -226,7 +237,13 @@ def _write_estimates(args: argparse.Namespace, bag: pathlib.Path, config) -> dic
     def progress(t: float, start: float, end: float) -> None:
         log(f"estimates: {t - start:.0f}/{end - start:.0f} s of the run")
 
-    log(f"estimates: {args.run_dir / 'collect.bag'} -> {bag}")
+    from ssma_learning.pose_file import PoseFile, PoseFileError
+
+    try:
+        poses = PoseFile(args.poses) if getattr(args, "poses", None) else None
+    except PoseFileError as err:
+        raise MapEvalError(f"--poses: {err}") from err
+    log(f"estimates: {args.run_dir / 'collect.bag'} -> {bag}" + (f", poses of {args.poses}" if poses else ""))
     res = write_estimates_bag(
         args.run_dir / "collect.bag",
         bag,
@@ -234,14 +251,16 @@ def _write_estimates(args: argparse.Namespace, bag: pathlib.Path, config) -> dic
         {"cnn": args.cnn, "combined": args.combined_cnn},
         config,
         progress=progress,
+        poses=poses,
     )
     log(f"estimates: {res.counts} in {res.wall_s:.0f} s")
     return {
         "start": res.start,
         "end": res.end,
-        "counts": {k: v for k, v in res.counts.items() if k not in ("late", "in_tf_gap")},
+        "counts": {k: v for k, v in res.counts.items() if k not in ("late", "in_tf_gap", "tf_without_pose")},
         "late": res.counts["late"],
         "in_tf_gap": res.counts["in_tf_gap"],
+        "tf_without_pose": res.counts["tf_without_pose"],
         "geometry": res.geometry,
         "visual_rate": config.visual_rate,
         "inputs": _inputs(args),

@@ -26,11 +26,15 @@ inputs are missing is skipped with the reason, and the report says what is missi
 7. ``map``       ``ssma map-eval`` on the first eval world: Table 3, maps against the ground truth
 8. ``vo``        ``ssma vo-export``, ``vo`` and ``vo-eval`` of the eval worlds: monocular visual
                  odometry against the ground truth (vo/vo.json, vo/vo.png; issue 18)
-9. ``navigate``  ``ssma navigate`` of each evaluation world (with steep mounds) and arm (unaware,
+9. ``vo-learning`` (``--poses vo`` or ``both``, the default) the ssl world's odometry, ``ssma
+                 vo-poses``, ``train-ssl --poses`` and ``map-eval --poses``: Table 2's combined
+                 column and Table 3 on VO poses (ssl_vo/, map_vo/; with ``--poses vo`` the ssl
+                 and map stages on ground-truth poses are skipped)
+10. ``navigate``  ``ssma navigate`` of each evaluation world (with steep mounds) and arm (unaware,
                  oracle, aware: the planner on no costs, the ground truth's, the online combined
                  model's map), then ``ssma navigate-summary``: goals reached, No-Go per km by cause,
                  time and path (navigate/navigation.json, .png; issue 19)
-10. ``report``   report.md and summary.json
+11. ``report``   report.md and summary.json
 
 This module is the command (its options, and run_pipeline, which runs the stages and writes
 summary.json and report.md); the parts are modules of their own: scenario_stages
@@ -101,9 +105,10 @@ def run_pipeline(config: PipelineConfig, results: pathlib.Path | None = None) ->
         stages.ssl()
         stages.lstm_score()
         stages.map()
-        # Last: it needs only the eval bags and no stage uses its poses, so the paper's stages
-        # run as before and a VO problem cannot hold them up.
+        # After the paper's stages: it needs only the eval bags, so a VO problem cannot hold them
+        # up; then the same learning on its poses (--poses vo or both).
         stages.vo()
+        stages.vo_learning()
         # The planner's experiment: it needs the checkpoints and makes worlds of its own.
         stages.navigate()
     except KeyboardInterrupt:
@@ -175,6 +180,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"start-goal pairs per evaluation world of the navigate stage (default {d.navigate_pairs}; 0: none)",
     )
     parser.add_argument(
+        "--poses",
+        choices=("gt", "vo", "both"),
+        help="poses the self-supervised head and Table 3's maps learn on: the simulator's, visual odometry's "
+        f"(anchored at the start and each reset), or both side by side (default {d.poses})",
+    )
+    parser.add_argument(
         "--out", type=pathlib.Path, metavar="DIR", help="folder of the runs and of 'latest' (default results/)"
     )
 
@@ -191,6 +202,7 @@ def config_from_args(args: argparse.Namespace) -> PipelineConfig:
         "jobs": args.jobs,
         "threads": args.threads,
         "navigate_pairs": args.navigate_pairs,
+        "poses": getattr(args, "poses", None),
     }
     config = dataclasses.replace(config, **{k: v for k, v in changes.items() if v is not None})
     if args.no_snapshots:

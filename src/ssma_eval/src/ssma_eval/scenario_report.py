@@ -199,6 +199,77 @@ def vo_section(run_dir: pathlib.Path, vo: dict | None) -> list[str]:
     return r
 
 
+#: issue 18's targets of the learning on VO poses: Table 2's combined mean recall within this many
+#: points of the ground-truth poses' (each mask set), Table 3's combined mean error at most this
+VO_LEARNING_TARGETS = {"table2_points": 1.0, "table3_combined": 0.05}
+
+
+def vo_learning_verdicts(summary: dict) -> dict[str, bool | None]:
+    """Whether the learning on VO poses meets VO_LEARNING_TARGETS (None where a figure is missing)."""
+    t2, t2_vo = summary.get("table2") or {}, summary.get("table2_vo") or {}
+    gaps = []
+    for masks in ("weak", "full"):
+        gt = ((t2.get(masks) or {}).get("combined") or {}).get("mean")
+        vo = ((t2_vo.get(masks) or {}).get("combined") or {}).get("mean")
+        gaps.append(None if gt is None or vo is None else abs(vo - gt))
+    combined = ((summary.get("table3_vo") or {}).get("combined") or {}).get("mean")
+    return {
+        "table2_points": None if None in gaps else max(gaps) <= VO_LEARNING_TARGETS["table2_points"],
+        "table3_combined": None if combined is None else combined <= VO_LEARNING_TARGETS["table3_combined"],
+    }
+
+
+def vo_learning_section(run_dir: pathlib.Path, summary: dict) -> list[str]:
+    """Table 2's combined column and Table 3 on ground-truth poses beside VO poses (vo-learning)."""
+    r = ["## The learning on visual odometry's poses\n"]
+    if "table2_vo" not in summary and "table3_vo" not in summary:
+        return r + ["Not produced (see the vo-learning stage).\n"]
+    r.append(
+        "The self-supervised head (train-ssl) and the three maps of Table 3 (map-eval) again, every pose "
+        "from the monocular visual odometry (`ssma vo-poses`: vo_run's camera poses as base_link's) but "
+        "the ground truth's at the start of a drive and after each vehicle reset (a stuck vehicle is "
+        "teleported: as if carried to a known place); between those the odometry's drift stays in. "
+        "The supervised CNN and the LSTM's scores use no pose: their Table 2 columns are the same.\n"
+    )
+    rows = []
+    t2, t2_vo = summary.get("table2") or {}, summary.get("table2_vo") or {}
+    for masks in ("weak", "full"):
+        gt = (t2.get(masks) or {}).get("combined") or {}
+        vo = (t2_vo.get(masks) or {}).get("combined") or {}
+        cells = [f"{_cell(gt.get(k))} / {_cell(vo.get(k))}" for k in (*CLASSES, "mean")]
+        rows.append(f"| Table 2 combined, {masks} masks (recall %) | " + " | ".join(cells) + " |")
+    t3, t3_vo = summary.get("table3") or {}, summary.get("table3_vo") or {}
+    for name in ("cnn", "lstm", "combined"):
+        gt, vo = t3.get(name) or {}, t3_vo.get(name) or {}
+        cells = [f"{_num(gt.get(k), '{:.3f}')} / {_num(vo.get(k), '{:.3f}')}" for k in (*CLASSES, "mean")]
+        rows.append(f"| Table 3 {name} map (error) | " + " | ".join(cells) + " |")
+    r.append("| ground truth / VO poses | " + " | ".join((*CLASSES, "mean")) + " |")
+    r.append("| --- | " + " | ".join(["---:"] * (len(CLASSES) + 1)) + " |")
+    r.extend(rows)
+    r.append("")
+    verdicts = vo_learning_verdicts(summary)
+    words = {True: "met", False: "not met", None: "not measured"}
+    r.append(
+        f"Targets: Table 2 combined mean within {VO_LEARNING_TARGETS['table2_points']:g} point of the "
+        f"ground-truth poses' (both mask sets): {words[verdicts['table2_points']]}; Table 3 combined mean "
+        f"error <= {VO_LEARNING_TARGETS['table3_combined']:g}: {words[verdicts['table3_combined']]}.\n"
+    )
+    poses = summary.get("vo_poses") or {}
+    if poses:
+        r.append("| VO poses of | path m | anchors (resets) | position RMSE m | largest m |")
+        r.append("| --- | ---: | ---: | ---: | ---: |")
+        for world, f in poses.items():
+            r.append(
+                f"| {world} | {_num(f.get('path_m'))} | {f.get('anchors')} ({f.get('resets')}) | "
+                f"{_num(f.get('position_rmse_m'), '{:.2f}')} | {_num(f.get('position_max_m'), '{:.2f}')} |"
+            )
+        r.append("")
+    image = run_dir / "map_vo" / "map_vs_gt.png"
+    if image.is_file():
+        r.append(f"![maps on VO poses against the ground truth]({relpath(run_dir, image)})\n")
+    return r
+
+
 def _num(v, fmt: str = "{:.1f}") -> str:
     return "—" if v is None else fmt.format(v)
 
@@ -387,6 +458,7 @@ def write_report(run_dir: pathlib.Path, summary: dict) -> pathlib.Path:
         r.append("Not produced (see the map stage).\n")
     r.extend(map_snapshot_section(run_dir))
     r.extend(vo_section(run_dir, summary.get("vo")))
+    r.extend(vo_learning_section(run_dir, summary))
     r.extend(navigate_section(run_dir, summary.get("navigation")))
     snaps = sorted(run_dir.glob("worlds/ssl-*/snapshots/*.png"), key=snapshot_order)
     if snaps:

@@ -63,9 +63,7 @@ def fingerprint(root: pathlib.Path, config: PipelineConfig, worlds: dict, git: d
         "git_dirty": git.get("git_dirty"),
         "git_diff_sha256": diff,
         "config_sha256": _sha256_of_files(config_files, root),
-        "settings_sha256": hashlib.sha256(
-            json.dumps(dataclasses.asdict(config), sort_keys=True).encode()
-        ).hexdigest(),
+        "settings_sha256": hashlib.sha256(json.dumps(dataclasses.asdict(config), sort_keys=True).encode()).hexdigest(),
         "bags_sha256": {name: (w.get("collection") or {}).get("bag_sha256") for name, w in worlds.items()},
     }
     record["sha256"] = hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
@@ -129,6 +127,21 @@ def collect_results(run_dir: pathlib.Path) -> dict:
     table3 = read_json(run_dir / "map" / "table3.json")
     if table3:
         out["table3"] = {k: table3.get(k) for k in ("cnn", "lstm", "combined")}
+    # The same on visual odometry's poses: the supervised CNN and the LSTM's scores use no pose
+    # (the CNN learns ground-truth masks, the LSTM is scored under the true footprint), so
+    # Table 2's cnn and lstm columns are the ground-truth run's; its combined column and every
+    # map of Table 3 are the VO run's.
+    ssl_vo = read_json(run_dir / "ssl_vo" / "metrics.json")
+    if ssl_vo:
+        out["table2_vo"] = {
+            masks: {**table2.get(masks, {}), "combined": recall_row(ssl_vo.get(masks))} for masks in ("weak", "full")
+        }
+    table3_vo = read_json(run_dir / "map_vo" / "table3.json")
+    if table3_vo:
+        out["table3_vo"] = {k: table3_vo.get(k) for k in ("cnn", "lstm", "combined")}
+    poses = vo_pose_results(run_dir / "poses_vo")
+    if poses:
+        out["vo_poses"] = poses
     vo = vo_results(run_dir / "vo")
     if vo:
         out["vo"] = vo
@@ -136,6 +149,20 @@ def collect_results(run_dir: pathlib.Path) -> dict:
     if navigation:
         out["navigation"] = navigation
     return out
+
+
+def vo_pose_results(poses_dir: pathlib.Path) -> dict | None:
+    """Per world of the vo-learning stage: its poses' error against the truth (vo-poses' json) and
+    the odometry's frames and lost frames (vo_run's stats.json, where the stage ran it)."""
+    if not poses_dir.is_dir():
+        return None
+    out = {}
+    for world in sorted(d for d in poses_dir.iterdir() if d.is_dir()):
+        poses = read_json(world / "poses.json")
+        if poses:
+            keep = ("poses", "anchors", "resets", "path_m", "position_rmse_m", "position_max_m")
+            out[world.name] = {k: poses.get(k) for k in keep}
+    return out or None
 
 
 def vo_results(vo_dir: pathlib.Path) -> dict | None:

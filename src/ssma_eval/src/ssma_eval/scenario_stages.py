@@ -15,7 +15,14 @@ import time
 from ssma_eval.paths import repo_root
 from ssma_eval.scenario import ScenarioConfig, collect_run
 from ssma_eval.scenario_navigate import NavigateStageConfig, navigate_steps
-from ssma_eval.scenario_vo import VoStageConfig, camera_height, delete_frames, vo_steps
+from ssma_eval.scenario_vo import (
+    VoStageConfig,
+    camera_height,
+    delete_frames,
+    odometry_steps,
+    poses_step,
+    vo_steps,
+)
 from ssma_eval.vo_command import vo_run_binary
 from ssma_learning.config import ConfigError
 
@@ -46,6 +53,9 @@ class PipelineConfig:
     train_spacing: float = 0.25
     eval_spacing: float = 0.25  #: m driven between validation BEV frames
     seed: int = 0  #: seed of the learning stages
+    #: the poses the self-supervised head and Table 3's maps learn on: "gt" (the simulator's), "vo"
+    #: (visual odometry's, anchored at the start and each reset: the vo-learning stage), "both"
+    poses: str = "both"
     #: the navigation experiment's start-goal pairs per evaluation world (0: no navigate stage)
     navigate_pairs: int = NavigateStageConfig.pairs
 
@@ -69,6 +79,8 @@ class PipelineConfig:
             + [(f"eval-{s}", s) for s in self.eval_seeds]
         )
 
+
+VO_STAGE = VoStageConfig()  #: the vo and vo-learning stages' settings
 
 QUICK = PipelineConfig(
     train_seeds=(11,),
@@ -257,30 +269,20 @@ class Stages:
 
     # -- 5. self-supervised ----------------------------------------------------------
     def ssl(self) -> bool:
+        if self.config.poses == "vo":
+            return self.skip("ssl", "--poses vo: the self-supervised head learns on VO poses (vo-learning)")
         ssl, val = self.worlds("ssl"), self.bev_files("eval")
         extractor, lstm = self.run_dir / "cnn" / "checkpoint.pt", self.lstm_checkpoint()
         missing = [str(p.relative_to(self.run_dir)) for p in (extractor, lstm) if not p.is_file()]
         if not ssl or not val or missing:
             return self.skip("ssl", f"needs the ssl world, eval BEVs, {', '.join(missing) or 'checkpoints'}")
-        return self.command(
-            "ssl",
-            [
-                "train-ssl",
-                str(ssl[0]),
-                "--lstm",
-                str(lstm),
-                "--extractor",
-                str(extractor),
-                "--val",
-                *map(str, val),
-                "--seed",
-                str(self.config.seed),
-                "--threads",
-                str(self.config.threads),
-                "--out",
-                str(self.run_dir / "ssl"),
-            ],
-        )
+        return self.command("ssl", self._train_ssl(ssl[0], val, self.run_dir / "ssl"))
+
+    def _train_ssl(self, world: pathlib.Path, val: list, out: pathlib.Path, poses=None) -> list[str]:
+        argv = ["train-ssl", str(world), "--lstm", str(self.lstm_checkpoint())]
+        argv += ["--extractor", str(self.run_dir / "cnn" / "checkpoint.pt"), "--val", *map(str, val)]
+        argv += ["--seed", str(self.config.seed), "--threads", str(self.config.threads), "--out", str(out)]
+        return argv + (["--poses", str(poses)] if poses is not None else [])
 
     # -- 6. LSTM on the eval drives --------------------------------------------------
     def lstm_score(self) -> bool:
@@ -294,26 +296,31 @@ class Stages:
 
     # -- 7. Table 3 ------------------------------------------------------------------
     def map(self) -> bool:
+        if self.config.poses == "vo":
+            return self.skip("map", "--poses vo: the maps are built on VO poses (vo-learning)")
         evals = self.worlds("eval")
-        ckpts = {
-            "lstm": self.lstm_checkpoint(),
-            "cnn": self.run_dir / "cnn" / "checkpoint.pt",
-            "combined-cnn": self.run_dir / "ssl" / "checkpoint.pt",
-        }
+        ckpts = self._map_checkpoints(self.run_dir / "ssl" / "checkpoint.pt")
         missing = [k for k, p in ckpts.items() if not p.is_file()]
         if not evals or missing:
             return self.skip("map", f"needs an eval world and the checkpoints ({', '.join(missing) or 'ok'})")
-        argv = ["map-eval", str(evals[0])]
-        for flag, path in ckpts.items():
-            argv += [f"--{flag}", str(path)]
-        argv += ["--threads", str(self.config.threads), "--delete-bag", "--out", str(self.run_dir / "map")]
+        argv = self._map_eval(evals[0], ckpts, self.run_dir / "map")
         if self.config.snapshots:
             argv.append("--snapshots")  # rviz: the combined map beside the ground truth
         return self.command("map", argv)
 
+    def _map_checkpoints(self, combined: pathlib.Path) -> dict[str, pathlib.Path]:
+        return {"lstm": self.lstm_checkpoint(), "cnn": self.run_dir / "cnn" / "checkpoint.pt", "combined-cnn": combined}
+
+    def _map_eval(self, world: pathlib.Path, ckpts: dict, out: pathlib.Path, poses=None) -> list[str]:
+        argv = ["map-eval", str(world)]
+        for flag, path in ckpts.items():
+            argv += [f"--{flag}", str(path)]
+        argv += ["--threads", str(self.config.threads), "--delete-bag", "--out", str(out)]
+        return argv + (["--poses", str(poses)] if poses is not None else [])
+
     # -- 8. visual odometry ----------------------------------------------------------
-    def vo(self, config: VoStageConfig = VoStageConfig()) -> bool:
-        """Needs only the eval worlds' bags: the VO is scored, no other stage uses its poses."""
+    def vo(self, config: VoStageConfig = VO_STAGE) -> bool:
+        """Needs only the eval worlds' bags: the VO is scored (vo-learning then uses its poses)."""
         evals = self.worlds("eval")
         if not evals:
             return self.skip("vo", "needs collected eval worlds")
@@ -330,7 +337,54 @@ class Stages:
             if not config.keep_frames:
                 delete_frames(out)
 
-    # -- 9. navigation ---------------------------------------------------------------
+    # -- 9. the learning on visual odometry's poses -----------------------------------
+    def vo_learning(self, config: VoStageConfig = VO_STAGE) -> bool:
+        """Table 2's combined column and Table 3 again with every pose from the visual odometry
+        but the ground truth's at the start and after each vehicle reset (issue 18's ``--poses
+        vo``): the ssl world's odometry (vo-export, vo, vo-poses into poses_vo/<world>/),
+        ``train-ssl --poses`` into ssl_vo/, and ``map-eval --poses`` of the first eval world, from
+        the vo stage's odometry, with the ssl_vo head into map_vo/."""
+        if self.config.poses == "gt":
+            return self.skip("vo-learning", "--poses gt")
+        ssl, evals, val = self.worlds("ssl"), self.worlds("eval"), self.bev_files("eval")
+        vo_eval = self.run_dir / "vo" / evals[0].name if evals else None
+        needs = {
+            "the ssl world": bool(ssl),
+            "eval BEVs": bool(val),
+            "the CNN and LSTM checkpoints": (self.run_dir / "cnn" / "checkpoint.pt").is_file()
+            and self.lstm_checkpoint().is_file(),
+            "the vo stage's odometry of the first eval world": vo_eval is not None
+            and (vo_eval / "trajectory.txt").is_file(),
+        }
+        missing = [k for k, ok in needs.items() if not ok]
+        if missing:
+            return self.skip("vo-learning", f"needs {', '.join(missing)}")
+        try:
+            height = camera_height(self.root)
+        except ConfigError as err:
+            return self._record("vo-learning", "failed", time.monotonic(), reason=str(err))
+        out = self.run_dir / "poses_vo"
+        d_ssl, d_eval = out / ssl[0].name, out / evals[0].name
+        d_eval.mkdir(parents=True, exist_ok=True)
+        steps = [
+            *odometry_steps(ssl[0], d_ssl, height, config, self.root / "config" / "vo.yaml"),
+            poses_step(d_ssl, d_ssl),
+            poses_step(vo_eval, d_eval),
+            self._train_ssl(ssl[0], val, self.run_dir / "ssl_vo", d_ssl / "poses.txt"),
+            self._map_eval(
+                evals[0],
+                self._map_checkpoints(self.run_dir / "ssl_vo" / "checkpoint.pt"),
+                self.run_dir / "map_vo",
+                d_eval / "poses.txt",
+            ),
+        ]
+        try:
+            return self.command("vo-learning", *steps)
+        finally:
+            if not config.keep_frames:
+                delete_frames(out)
+
+    # -- 10. navigation --------------------------------------------------------------
     def navigate(self) -> bool:
         """The planner's three arms on the evaluation worlds (with their steep mounds); the aware
         arm starts from this run's LSTM, CNN extractor and self-supervised head."""
@@ -340,7 +394,7 @@ class Stages:
         checkpoints = {
             "lstm": self.lstm_checkpoint(),
             "extractor": self.run_dir / "cnn" / "checkpoint.pt",
-            "head": self.run_dir / "ssl" / "checkpoint.pt",
+            "head": self.run_dir / ("ssl_vo" if cfg.poses == "vo" else "ssl") / "checkpoint.pt",
         }
         missing = [k for k, p in checkpoints.items() if not p.is_file()]
         if missing:

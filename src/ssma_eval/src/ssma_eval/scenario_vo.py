@@ -71,16 +71,39 @@ def vo_steps(
     for world in worlds:
         d = out / world.name
         steps += [
-            ["vo-export", "--bag", str(world / "collect.bag"), "--out", str(d)],
-            ["vo", "--images", str(d), "--camera-height", f"{height:g}", "--scale", config.scale]
-            + ["--config", str(config_file)]
-            + ["--out", str(d / "trajectory.txt"), "--stats", str(d / "stats.json"), "--quiet"],
+            *odometry_steps(world, d, height, config, config_file),
             ["vo-eval", *_drive(d, world.name), "--split-resets", "--delta", delta, "--json", str(d / "eval.json")],
         ]
         pooled += _drive(d, world.name)
     plot = ["--plot", str(out / "vo.png"), "--json", str(out / "vo.json")]
     steps.append(["vo-eval", *pooled, "--split-resets", "--delta", delta, *plot])
     return steps
+
+
+def odometry_steps(
+    world: pathlib.Path, d: pathlib.Path, height: float, config: VoStageConfig, config_file: pathlib.Path
+) -> list[list[str]]:
+    """``vo-export`` of a collected world's bag into ``d`` and ``vo`` over it: d/trajectory.txt,
+    d/stats.json."""
+    return [
+        ["vo-export", "--bag", str(world / "collect.bag"), "--out", str(d)],
+        ["vo", "--images", str(d), "--camera-height", f"{height:g}", "--scale", config.scale]
+        + ["--config", str(config_file)]
+        + ["--out", str(d / "trajectory.txt"), "--stats", str(d / "stats.json"), "--quiet"],
+    ]
+
+
+def poses_step(d: pathlib.Path, out: pathlib.Path) -> list[str]:
+    """``vo-poses`` of the odometry in ``d`` (a vo-export folder with trajectory.txt): base_link's
+    poses in out/poses.txt (anchored at the start and each reset), their error in out/poses.json."""
+    return ["vo-poses", "--est", str(d / "trajectory.txt"), "--camera", str(d / "camera.yaml")] + [
+        "--gt",
+        str(d / "groundtruth_base.txt"),
+        "--out",
+        str(out / "poses.txt"),
+        "--json",
+        str(out / "poses.json"),
+    ]
 
 
 def _drive(d: pathlib.Path, label: str) -> list[str]:

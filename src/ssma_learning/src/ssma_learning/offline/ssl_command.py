@@ -45,6 +45,7 @@ from ssma_learning.bev_labels import IGNORE
 from ssma_learning.label_projection import ProjectionConfig
 from ssma_learning.offline.ssl_report import plot_curve
 from ssma_learning.offline.ssl_session import _Drive, _Inputs, _Session
+from ssma_learning.pose_file import PoseFile, PoseFileError
 from ssma_learning.ros.drive_replay import make_estimator
 from ssma_learning.ssl import RETRAIN, SslConfig
 from ssma_learning.vehicle import VEHICLE
@@ -124,6 +125,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--odom-topic", default="/ground_truth/odom", help="nav_msgs/Odometry of the poses (e.g. /vo/odom)"
     )
+    parser.add_argument(
+        "--poses",
+        type=pathlib.Path,
+        nargs="+",
+        metavar="TUM",
+        help="one a RUN: base_link's poses in odom (TUM: t x y z qx qy qz qw, e.g. ssma vo-poses' visual "
+        "odometry) in place of --odom-topic's, at each of its stamps",
+    )
     parser.add_argument("--threads", type=int, default=1, metavar="N", help="torch CPU threads (default 1)")
     parser.add_argument("--seed", type=int, default=0, metavar="N")
     parser.add_argument("--overlays", type=int, default=6, metavar="N", help="Fig. 19 overlays written (default 6)")
@@ -184,7 +193,10 @@ def _load_inputs(args: argparse.Namespace, bags: list[pathlib.Path]) -> _Inputs:
     )
     if args.curve_frames < 0:
         raise ValueError(f"--curve-frames must be >= 0, not {args.curve_frames}")
-    return _Inputs(source, geometry, truths, val, cfg, proj_cfg)
+    if args.poses and len(args.poses) != len(args.run_dirs):
+        raise ValueError(f"--poses: {len(args.poses)} files for {len(args.run_dirs)} RUNs (one a RUN)")
+    poses = [PoseFile(p) for p in args.poses] if args.poses else [None] * len(args.run_dirs)
+    return _Inputs(source, geometry, truths, val, cfg, proj_cfg, poses)
 
 
 def _progress_bar(args: argparse.Namespace):
@@ -250,16 +262,17 @@ def run(args: argparse.Namespace) -> int:
     bags = [d / "collect.bag" for d in args.run_dirs]
     try:
         inputs = _load_inputs(args, bags)
-    except (SegCheckpointError, CheckpointError, BagReadError, OSError, ValueError, KeyError) as err:
+    except (SegCheckpointError, CheckpointError, BagReadError, PoseFileError, OSError, ValueError, KeyError) as err:
         print(f"ssma train-ssl: {err}", file=sys.stderr)
         return 2
     session = _Session(args, inputs)
     args.out.mkdir(parents=True, exist_ok=True)
     bar = _progress_bar(args)
-    for run_dir, bag, geometry, truth in zip(args.run_dirs, bags, inputs.geometry, inputs.truths, strict=True):
+    runs = zip(args.run_dirs, bags, inputs.geometry, inputs.truths, inputs.poses, strict=True)
+    for run_dir, bag, geometry, truth, poses in runs:
         # Each drive starts afresh (its own clock, poses, pending frames and LSTM windows);
         # the head and its replay buffer carry over from the drives before it.
-        drive = _Drive(session, geometry, truth)
+        drive = _Drive(session, geometry, truth, poses)
         try:
             drive.replay(bag, bar)
         except BagReadError as err:

@@ -37,6 +37,8 @@ class _Inputs:
     val: dict  #: the --val sets' images, valid cells, full and weak masks
     cfg: SslConfig
     proj_cfg: ProjectionConfig
+    #: each RUN's --poses file (a PoseFile), or None: its bag's odometry
+    poses: list = dataclasses.field(default_factory=list)
 
 
 class _Session:
@@ -69,12 +71,14 @@ class _Session:
             "labels_from": args.labels,
             "spacing_m": args.spacing,
             "turn_rad": args.turn,
+            "poses": [str(p) for p in args.poses] if args.poses else args.odom_topic,
             "ssl_config": inputs.cfg.__dict__,
             "projection_config": inputs.proj_cfg.__dict__,
         }
         self.curve, self.label_samples, self.drives = [], [], []
         self.labeler_stats: dict[str, int] = {}
         self.lost_frames = self.pose_gaps = 0
+        self.poses_missing = 0  #: odometry stamps a --poses file had no pose for (dropped)
         self.minutes_before, self.distance_before = 0.0, 0.0  # of the drives already replayed
         self.rec = self.pred = None  # the last drive's final figures and predictions
 
@@ -133,6 +137,7 @@ class _Session:
         for k, v in drive.labeler.stats.items():
             self.labeler_stats[k] = self.labeler_stats.get(k, 0) + v
         self.pose_gaps += drive.poses.gaps
+        self.poses_missing += drive.pose_file.missing if drive.pose_file is not None else 0
         self.minutes_before += minutes
         self.distance_before += drive.distance
 
@@ -142,6 +147,7 @@ class _Session:
             **self.stats.summary(self.labeler_stats),
             "frames_without_pose": self.lost_frames,
             "pose_gaps": self.pose_gaps,
+            "poses_missing": self.poses_missing,
         }
         return {
             "full": rec["full"],
@@ -167,8 +173,9 @@ class _Drive:
     """One RUN replayed: its own clock, poses, pending frames and LSTM window (the head and its
     replay buffer are the session's, carried over from the drives before)."""
 
-    def __init__(self, session: _Session, geometry, truth):
+    def __init__(self, session: _Session, geometry, truth, poses=None):
         args, (K, size, T), (gt, terrain) = session.args, geometry, truth
+        self.pose_file = poses  #: a PoseFile in place of the bag's odometry, or None
         self.session, self.gt = session, gt
         self.estimator = make_estimator(args.lstm)
         self.projector = BevProjector(K, T, size, session.bev, ground_z=args.ground_z)
@@ -183,7 +190,9 @@ class _Drive:
         """Every message of ``bag`` through the labeler into training; learning-curve points
         every --eval-every s. BagReadError when the bag cannot be read."""
         s, args = self.session, self.session.args
-        for kind, t, value in replay_drive(bag, self.estimator, args.rate, odom_topic=args.odom_topic):
+        for kind, t, value in replay_drive(
+            bag, self.estimator, args.rate, odom_topic=args.odom_topic, poses=self.pose_file
+        ):
             if self.t_start is None:  # a later drive's first point would repeat the last one's final point
                 self.t_start, self.next_eval = t, t + (args.eval_every if s.drives else 0.0)
             if kind == "pose":

@@ -11,7 +11,7 @@ import pathlib
 
 import numpy as np
 
-from ssma_learning.ros.poses import pose_of
+from ssma_learning.ros.poses import pose6, pose_of
 
 
 def make_estimator(lstm_path: pathlib.Path):
@@ -36,10 +36,13 @@ def replay_drive(
     state_topic: str = "/vehicle/state",
     odom_topic: str = "/ground_truth/odom",
     image_topic: str = "/camera/image_raw",
+    poses=None,
 ):
     """Replays a bag in recorded order; yields (kind, stamp, value):
 
-    - ("pose", t, (x, y, yaw, z, roll, pitch)) for every odometry message,
+    - ("pose", t, (x, y, yaw, z, roll, pitch)) for every odometry message (with ``poses``, a
+      :class:`ssma_learning.pose_file.PoseFile`: its pose at the message's stamp instead, and
+      nothing where it has none),
     - ("image", t, decode) for every camera image, ``decode()`` giving the RGB array (images
       are deserialised only when asked for: most are skipped),
     - ("estimate", t, Estimate) at ``rate`` Hz of IMU time, as proprio_node's timer asks.
@@ -62,8 +65,11 @@ def replay_drive(
             msg.deserialize(raw[1])
             t = msg.header.stamp.to_sec()
             if topic == odom_topic:
-                p = msg.pose.pose
-                yield "pose", t, pose_of(p.position, p.orientation)
+                if poses is None:
+                    p = msg.pose.pose
+                    yield "pose", t, pose_of(p.position, p.orientation)
+                elif (pose := poses.at(t)) is not None:
+                    yield "pose", t, pose6(*pose)
             elif topic == state_topic:
                 fields = {f: getattr(msg, f) for f in STATE_FIELDS}
                 fields["wheel_rpm"] = tuple(msg.wheel_rpm)

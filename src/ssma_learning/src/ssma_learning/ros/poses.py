@@ -25,6 +25,14 @@ def pose_of(position, q) -> tuple[float, float, float, float, float, float]:
     return position.x, position.y, yaw, position.z, roll, pitch
 
 
+def pose6(xyz, quat_xyzw) -> tuple[float, float, float, float, float, float]:
+    """:func:`pose_of` of a position (x, y, z) and a quaternion (x, y, z, w) as sequences."""
+    from ssma_learning.label_projection import euler_of
+
+    roll, pitch, yaw = euler_of(*map(float, quat_xyzw))
+    return float(xyz[0]), float(xyz[1]), yaw, float(xyz[2]), roll, pitch
+
+
 class FrameSelector:
     """Keeps a frame every ``spacing`` m driven or ``turn`` rad turned since the last one kept."""
 
