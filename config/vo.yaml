@@ -25,6 +25,7 @@ min_inliers: 20                 # PnP inliers below which tracking is lost
 init_parallax_px: 12.0          # px of median flow before the two-view start
 init_min_points: 50             # triangulated points a map starts with
 init_wheel_ratio: 1.5           # a start moving more than this x the wheels' distance (+0.2 m) is refused (0: off)
+wheel_max_speed: 3.5            # m/s: wheels faster (TRACER X: 3 m/s top speed + slip) spin; an untracked pose is held (0: off)
 min_triangulation_deg: 0.5      # deg, ray angle of a new point (1.0: 2.6 times the tracking losses)
 still_px: 0.3                   # px of median flow below which the camera did not move (pose held)
 

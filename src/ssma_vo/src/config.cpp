@@ -56,6 +56,7 @@ void VoConfig::validate() const {
   check(min_triangulation_deg > 0 && min_triangulation_deg < 45, "min_triangulation_deg", "in (0, 45) deg");
   check(still_px >= 0 && still_px < init_parallax_px, "still_px", "in [0, init_parallax_px)");
   check(init_wheel_ratio >= 0 && init_wheel_ratio <= 100, "init_wheel_ratio", "in [0, 100]");
+  check(wheel_max_speed >= 0 && wheel_max_speed <= 100, "wheel_max_speed", "in [0, 100]");
   check(keyframe_parallax_px > 0 && keyframe_parallax_px <= 200, "keyframe_parallax_px", "in (0, 200] px");
   check(keyframe_tracked_ratio > 0 && keyframe_tracked_ratio < 1, "keyframe_tracked_ratio", "in (0, 1)");
   check(keyframe_max_interval > 0 && keyframe_max_interval <= 60, "keyframe_max_interval", "in (0, 60] s");

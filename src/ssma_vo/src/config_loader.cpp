@@ -59,6 +59,7 @@ VoConfig loadVoConfig(const YAML::Node& root, const std::set<std::string>& other
   r.number("still_px", &c.still_px, 0.0, 20.0);
   below("still_px", c.still_px, "init_parallax_px", c.init_parallax_px, false);
   r.number("init_wheel_ratio", &c.init_wheel_ratio, 0.0, 100.0);
+  r.number("wheel_max_speed", &c.wheel_max_speed, 0.0, 100.0);
 
   // Keyframes and the bundle adjustment.
   r.positive("keyframe_parallax_px", &c.keyframe_parallax_px, 200.0);

@@ -210,11 +210,21 @@ FrameResult VisualOdometry::Impl::process(const FrameInput& frame) {
     wheel_seen = true;
     odometer += std::abs(frame.wheel_speed) * dt;
   }
+  // What carries the pose of a frame not tracked: the wheels, unless faster than the vehicle
+  // can go (spinning in mud or snow: the pose is held, its rotation from the gyro).
+  const auto untracked = [&]() {
+    double wheels = frame.wheel_speed;
+    if (config.wheel_max_speed > 0 && std::abs(wheels) > config.wheel_max_speed) {
+      ++stats.wheel_spin;
+      wheels = 0.0;
+    }
+    return propagate(dt, wheels, frame.gyro);
+  };
   const std::string quality = checker.check(grey);
   if (!quality.empty()) {
     last_stamp = frame.stamp;
     r.issue = quality;
-    finish(&r, propagate(dt, frame.wheel_speed, frame.gyro), dt, false);
+    finish(&r, untracked(), dt, false);
     return done(TrackStatus::kRejected);
   }
   r.issue = gap;
@@ -252,7 +262,7 @@ FrameResult VisualOdometry::Impl::process(const FrameInput& frame) {
       finish(&r, pose, dt, true);
       return done(TrackStatus::kStill);
     }
-    finish(&r, propagate(dt, frame.wheel_speed, frame.gyro), dt, false);
+    finish(&r, untracked(), dt, false);
     return done(TrackStatus::kInitializing);
   }
 
@@ -269,7 +279,7 @@ FrameResult VisualOdometry::Impl::process(const FrameInput& frame) {
   Eigen::Isometry3d now;
   if (!trackPose(propagate(dt, std::numeric_limits<double>::quiet_NaN(), frame.gyro), &now, &r.inliers)) {
     ++stats.tracking_losses;
-    const Eigen::Isometry3d guess = propagate(dt, frame.wheel_speed, frame.gyro);
+    const Eigen::Isometry3d guess = untracked();
     resetMap(guess);
     if (r.issue.empty()) r.issue = "tracking lost";
     finish(&r, guess, dt, false);

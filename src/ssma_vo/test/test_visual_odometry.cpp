@@ -190,3 +190,31 @@ TEST(VisualOdometry, AStartBeyondTheWheelsIsRefused) {
   EXPECT_EQ(unchecked.stats().starts_beyond_wheels, 0);
   EXPECT_GE(unchecked.stats().initialisations, 1);
 }
+
+TEST(VisualOdometry, WheelsSpinningFasterThanTheVehicleCanGoHoldThePose) {
+  // Nothing to track (black frames, a camera in the mud): the wheels carry the pose, unless they
+  // turn faster than wheel_max_speed: spinning, the vehicle stuck, the pose held.
+  const PinholeCamera cam = test::simCamera();
+  const VoConfig config = simConfig();
+  const auto drive = [&](const VoConfig& c, double wheel_speed) {
+    VisualOdometry vo(cam, c);
+    FrameResult r;
+    for (int i = 0; i < 20; ++i) {
+      FrameInput f;
+      f.stamp = 0.1 * i;
+      f.image = cv::Mat(240, 320, CV_8U, cv::Scalar(0));
+      f.wheel_speed = wheel_speed;
+      r = vo.process(f);
+    }
+    return std::make_pair(r.odom_to_base.translation().norm(), vo.stats().wheel_spin);
+  };
+  const auto [spinning, spun] = drive(config, 6.0);  // twice the vehicle's 3 m/s
+  EXPECT_LT(spinning, 1e-9);
+  EXPECT_EQ(spun, 20);
+  const auto [rolling, rolled] = drive(config, 2.0);
+  EXPECT_NEAR(rolling, 2.0 * 1.9, 1e-6);  // 19 periods of 0.1 s at 2 m/s
+  EXPECT_EQ(rolled, 0);
+  VoConfig unchecked = config;
+  unchecked.wheel_max_speed = 0.0;
+  EXPECT_NEAR(drive(unchecked, 6.0).first, 6.0 * 1.9, 1e-6);
+}

@@ -62,13 +62,14 @@ TEST(VoConfig, EveryFieldIsAKey) {
       {"camera_height", "1.2"}, {"scale_source", "both"}, {"equalize", "false"}, {"max_features", "300"},
       {"min_feature_distance", "9"}, {"corner_quality", "0.01"}, {"klt_window", "21"}, {"klt_levels", "4"},
       {"klt_max_fb_error", "0.5"}, {"ransac_px", "2"}, {"min_inliers", "30"}, {"init_parallax_px", "20"},
-      {"init_min_points", "60"}, {"min_triangulation_deg", "2"}, {"still_px", "0.5"}, {"init_wheel_ratio", "2"}, {"keyframe_parallax_px", "20"},
+      {"init_min_points", "60"}, {"min_triangulation_deg", "2"}, {"still_px", "0.5"}, {"init_wheel_ratio", "2"}, {"wheel_max_speed", "4"},
+      {"keyframe_parallax_px", "20"},
       {"keyframe_tracked_ratio", "0.5"}, {"keyframe_max_interval", "2"}, {"window", "9"}, {"ba_iterations", "5"},
       {"huber_px", "2"}, {"ground_max_depth", "12"}, {"ground_max_tilt_deg", "10"}, {"ground_inlier", "0.05"},
       {"ground_min_points", "20"}, {"ground_min_parallax_deg", "2"}, {"ground_filter_frames", "5"}, {"ground_max_step", "0.1"},
       {"ground_residuals", "true"}, {"ground_sigma", "0.1"}, {"wheel_sigma", "0.1"}, {"min_frame_mean", "10"},
       {"max_frame_mean", "240"}, {"min_corners", "20"}, {"blur_ratio", "0.3"}, {"dropped_gap", "2.5"}};
-  EXPECT_EQ(values.size(), 37u);  // VoConfig's fields less base_to_camera
+  EXPECT_EQ(values.size(), 38u);  // VoConfig's fields less base_to_camera
   for (const auto& [key, value] : values) {
     std::vector<ConfigOverride> overrides;
     ASSERT_NO_THROW(loadVoConfig(YAML::Load("{" + key + ": " + value + "}"), {}, &overrides)) << key;

@@ -52,6 +52,10 @@ struct VoConfig {
   /// reference (+ 0.2 m) is refused: the wheels slip, so they may say more than the ground
   /// moved, never much less (0: no check; needs the wheel speed).
   double init_wheel_ratio = 1.5;
+  /// m/s: a wheel speed beyond this (the vehicle's top speed and some slip) is the wheels
+  /// spinning, not the vehicle moving: while not tracking, such a frame's pose is held rather
+  /// than carried on by the wheels (0: no check).
+  double wheel_max_speed = 3.5;
 
   double keyframe_parallax_px = 14;  //!< median flow since the last keyframe for a new one
   double keyframe_tracked_ratio = 0.6; //!< or: fewer tracked map points than this share
@@ -132,6 +136,7 @@ struct VoStats {
   long frames = 0, tracking = 0, still = 0, initializing = 0, lost = 0, rejected = 0;
   long keyframes = 0, initialisations = 0, tracking_losses = 0;
   long starts_beyond_wheels = 0;  //!< starts refused by init_wheel_ratio
+  long wheel_spin = 0;            //!< frames not tracked whose wheel speed was beyond wheel_max_speed (held)
   std::map<std::string, long> issues;  //!< frames per issue kind ("black frame", ...)
   double total_ms = 0;
 };

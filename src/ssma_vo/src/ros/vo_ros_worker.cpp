@@ -188,6 +188,7 @@ void VoNode::publishDiagnostics() {
   s.values.push_back(kv("tracking losses", stats_.tracking_losses));
   s.values.push_back(kv("initialisations", stats_.initialisations));
   s.values.push_back(kv("starts beyond the wheels", stats_.starts_beyond_wheels));
+  s.values.push_back(kv("frames held, wheels spinning", stats_.wheel_spin));
   s.values.push_back(kv("reinitialisations", std::max(0L, stats_.initialisations - 1)));
   s.values.push_back(kv("ms per frame mean", stats_.frames ? stats_.total_ms / stats_.frames : 0.0));
   s.values.push_back(kv("ms per frame max", worst_ms_));  // since the previous report

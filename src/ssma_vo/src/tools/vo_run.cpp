@@ -175,7 +175,8 @@ void writeStatsJson(std::ostream& out, const RunFigures& f) {
       << "},\n";
   out << "  \"keyframes\": " << s.keyframes << ",\n  \"initialisations\": " << s.initialisations
       << ",\n  \"tracking_losses\": " << s.tracking_losses
-      << ",\n  \"starts_beyond_wheels\": " << s.starts_beyond_wheels << ",\n  \"issues\": {";
+      << ",\n  \"starts_beyond_wheels\": " << s.starts_beyond_wheels << ",\n  \"wheel_spin\": " << s.wheel_spin
+      << ",\n  \"issues\": {";
   bool first = true;
   for (const auto& [kind, n] : s.issues) {
     out << (first ? "" : ", ") << jsonString(kind) << ": " << n;
