@@ -146,7 +146,7 @@ def test_the_learning_on_vo_poses_sits_beside_the_ground_truths(tmp_path):
     assert "| Table 2 combined, full masks (recall %) | 95.00 / 93.00 | 94.00 / 92.00" in section
     assert "| Table 3 combined map (error) | 0.010 / 0.050 |" in section
     assert "| ssl-21 | 410.5 | 3 (2) | 1.20 | 3.40 |" in section
-    assert "not met" in section
+    assert "not met" in section and "VO minus ground truth: weak +0.00, full -2.00" in section
     summary["table2_vo"]["full"]["combined"]["mean"] = 93.5
     summary["table3_vo"]["combined"]["mean"] = 0.05
     assert vo_learning_verdicts(summary) == {"table2_points": True, "table3_combined": True}

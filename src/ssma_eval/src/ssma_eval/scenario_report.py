@@ -249,9 +249,16 @@ def vo_learning_section(run_dir: pathlib.Path, summary: dict) -> list[str]:
     r.append("")
     verdicts = vo_learning_verdicts(summary)
     words = {True: "met", False: "not met", None: "not measured"}
+    diffs = []
+    for masks in ("weak", "full"):
+        gt = ((t2.get(masks) or {}).get("combined") or {}).get("mean")
+        vo = ((t2_vo.get(masks) or {}).get("combined") or {}).get("mean")
+        if gt is not None and vo is not None:
+            diffs.append(f"{masks} {vo - gt:+.2f}")
     r.append(
         f"Targets: Table 2 combined mean within {VO_LEARNING_TARGETS['table2_points']:g} point of the "
-        f"ground-truth poses' (both mask sets): {words[verdicts['table2_points']]}; Table 3 combined mean "
+        f"ground-truth poses' (both mask sets; VO minus ground truth: {', '.join(diffs) or 'none'}): "
+        f"{words[verdicts['table2_points']]}; Table 3 combined mean "
         f"error <= {VO_LEARNING_TARGETS['table3_combined']:g}: {words[verdicts['table3_combined']]}.\n"
     )
     poses = summary.get("vo_poses") or {}
