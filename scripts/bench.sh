@@ -11,3 +11,4 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 set +u; set --; source "$root/scripts/env.sh"; set -u
 python "$root/scripts/bench_cnn.py"
 python "$root/scripts/bench_lstm.py"
+python "$root/scripts/bench_vo_memory.py" --minutes 30
