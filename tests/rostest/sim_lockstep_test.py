@@ -15,6 +15,7 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
 from ssma_msgs.msg import DriveCommand
+from ssma_msgs.srv import ResetVehicle
 
 PERIOD = 0.05  # s, the launch file's lockstep
 ODOM_PERIOD = 0.02  # s, config/sensors.yaml's odom_rate
@@ -58,11 +59,18 @@ class SimLockstepTest(unittest.TestCase):
         pub.publish(DriveCommand(mode=DriveCommand.SPEED, speed=0.0))  # ready: stamp 0
 
         # A slow driver: each tick's command 0.1 s of wall time after the odometry that
-        # serves it (2 s of sim time at 0.5x real time). Before each command goes out, the
-        # sim must still be at or before the instant it acts at.
-        served, ahead = 0, []
+        # serves it (2.5 s of sim time at 0.5x real time). Before each command goes out, the
+        # sim must still be at or before the instant it acts at; once it is out, the sim must
+        # take it as the one it waits for and run on (stamps go through rospy.Time.from_sec,
+        # which truncates: 2.15 s is 2.149999999, the tick where a 1 ns slack fell short).
+        # At tick 2.20, as driver_node does, the vehicle is reset before that tick's command:
+        # the sim answers when the command of 2.15 acts (at 2.20 + PERIOD), not after
+        # lockstep_timeout.
+        rospy.wait_for_service("/sim/reset_vehicle", timeout=30.0)
+        reset = rospy.ServiceProxy("/sim/reset_vehicle", ResetVehicle)
+        served, ahead, reset_s = 0, [], None
         next_tick = 1
-        while served < 40:
+        while served < 50:
             self.assertLess(time.monotonic(), deadline, f"only {served} ticks served")
             with lock:
                 stamps = list(odoms)
@@ -73,11 +81,24 @@ class SimLockstepTest(unittest.TestCase):
                 continue
             time.sleep(0.1)
             ahead.append(sim_time() - tick)
+            if next_tick == 44:
+                t0 = time.monotonic()
+                answer = reset(random=True, x=0.0, y=0.0, yaw=0.0, stamp=rospy.Time.from_sec(tick))
+                reset_s = time.monotonic() - t0
+                self.assertTrue(answer.success, answer.message)
             cmd = DriveCommand(mode=DriveCommand.SPEED, speed=1.0)
             cmd.header.stamp = rospy.Time.from_sec(tick)
             pub.publish(cmd)
+            taken = time.monotonic() + 5.0
+            while sim_time() < tick + PERIOD + 1e-6:
+                self.assertLess(
+                    time.monotonic(), taken, f"the command of {tick:.2f} s was not taken (sim at {sim_time()})"
+                )
+                time.sleep(0.002)
             next_tick += 1
             served += 1
+        rospy.loginfo("lockstep: the reset at 2.20 s answered in %.2f s of wall time", reset_s)
+        self.assertLess(reset_s, 5.0, "the reset waited for a command the driver sends only once answered")
         rospy.loginfo("lockstep: sim time past each tick before its command: max %.3f s", max(ahead))
         self.assertLessEqual(max(ahead), PERIOD + 1e-6, "the sim ran past a command's instant without it")
         self.assertGreaterEqual(max(ahead), PERIOD - 1e-6, "a slow driver should find the sim waiting")
@@ -94,7 +115,7 @@ class SimLockstepTest(unittest.TestCase):
                 break
             self.assertLess(time.monotonic(), deadline, f"no driver loss and braking on /diagnostics: {state}")
             time.sleep(0.1)
-        self.assertGreaterEqual(int(state["lockstep_waits"]), 30)
+        self.assertGreaterEqual(int(state["lockstep_waits"]), 40)
         self.assertEqual(state["lockstep_timeouts"], "0")
 
 

@@ -84,7 +84,12 @@ void SimNode::waitForDriver() {
   // silent for lockstep_timeout s of wall time; both are counted, and such a run does not
   // repeat exactly.
   if (!driver_engaged_) return;
-  const double tick = sim_->time() - sim_->config().sim.lockstep - 1e-9;
+  // Half a physics step of slack, as for resets: a stamp that went through a float is up to a
+  // nanosecond before its tick (rospy.Time.from_sec truncates), and with a slack of exactly
+  // 1e-9 s the double arithmetic could leave it a hair short: the sim then waited for the
+  // next tick's command, which a driver blocked in a reset of that tick never sends (world
+  // 45 sat 30 s at 33.70 s, every run).
+  const double tick = sim_->time() - sim_->config().sim.lockstep - 0.5 / sim_->config().sim.physics_rate;
   if (last_command_stamp_ >= tick) return;
   ++lockstep_waits_;
   const auto give_up = std::chrono::steady_clock::now() +
