@@ -102,6 +102,8 @@ def test_a_drive_gives_a_pose_per_frame_that_moves_forward_as_far_as_the_ground_
         str(out),
         "--stats",
         str(stats),
+        "--frame-log",
+        str(tmp_path / "frames.txt"),
     )
     assert proc.returncode == 0, proc.stderr
     assert "frames" in proc.stdout and "ms a frame" in proc.stdout  # the summary
@@ -132,6 +134,12 @@ def test_a_drive_gives_a_pose_per_frame_that_moves_forward_as_far_as_the_ground_
     figures = json.loads(stats.read_text())
     assert figures["frames"] == FRAMES and (figures["width"], figures["height"]) == (W, H)
     assert sum(figures["status"].values()) == FRAMES
+    # --frame-log: a line a frame, its status among the ones the stats count
+    rows = [line.split(maxsplit=6) for line in (tmp_path / "frames.txt").read_text().splitlines()[1:]]
+    assert [int(r[0]) for r in rows] == list(range(FRAMES))
+    np.testing.assert_allclose([float(r[1]) for r in rows], times, atol=1e-9)
+    counted = {k: sum(r[2] == k for r in rows) for k in figures["status"]}
+    assert counted == figures["status"] and sum(int(r[5]) for r in rows) == figures["keyframes"]
     assert 0 < figures["ms_mean"] <= figures["ms_p95"] <= figures["ms_max"]
 
 

@@ -84,12 +84,13 @@ def odometry_steps(
     world: pathlib.Path, d: pathlib.Path, height: float, config: VoStageConfig, config_file: pathlib.Path
 ) -> list[list[str]]:
     """``vo-export`` of a collected world's bag into ``d`` and ``vo`` over it: d/trajectory.txt,
-    d/stats.json."""
+    d/stats.json, d/frames.txt (each frame's status)."""
     return [
         ["vo-export", "--bag", str(world / "collect.bag"), "--out", str(d)],
         ["vo", "--images", str(d), "--camera-height", f"{height:g}", "--scale", config.scale]
         + ["--config", str(config_file)]
-        + ["--out", str(d / "trajectory.txt"), "--stats", str(d / "stats.json"), "--quiet"],
+        + ["--out", str(d / "trajectory.txt"), "--stats", str(d / "stats.json")]
+        + ["--frame-log", str(d / "frames.txt"), "--quiet"],
     ]
 
 

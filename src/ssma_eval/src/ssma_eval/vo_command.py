@@ -31,6 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="the TUM trajectory to write")
     parser.add_argument("--config", help="the odometry's parameters (config/vo.yaml); the flags override it")
     parser.add_argument("--stats", help="the run's figures as JSON")
+    parser.add_argument("--frame-log", help="a line a frame: index stamp status tracked inliers keyframe issue")
     parser.add_argument("--max-frames", type=int, help="the first N frames only")
     parser.add_argument("--quiet", action="store_true", help="no progress and no summary")
 
@@ -43,6 +44,7 @@ def command_line(args: argparse.Namespace) -> list[str]:
         "--scale": args.scale,
         "--config": args.config,
         "--stats": args.stats,
+        "--frame-log": args.frame_log,
         "--max-frames": args.max_frames,
     }
     for flag, value in optional.items():

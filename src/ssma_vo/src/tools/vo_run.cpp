@@ -43,6 +43,7 @@ trajectory (odom -> camera_optical_frame, TUM format: stamp tx ty tz qx qy qz qw
                        above override it)
   --out FILE           the trajectory, written atomically
   --stats FILE.json    the run's figures (frames, fps, ms per frame, statuses, issues)
+  --frame-log FILE     one line a frame: index stamp status tracked inliers keyframe issue
   --max-frames N       the first N frames only
   --quiet              no progress and no summary
   --help               this text
@@ -55,7 +56,7 @@ struct UsageError : std::runtime_error {
 };
 
 struct Options {
-  std::string images, intrinsics, out, stats, config;
+  std::string images, intrinsics, out, stats, config, frame_log;
   double camera_height = std::numeric_limits<double>::quiet_NaN();
   double camera_pitch_deg = 0;
   std::string scale;  // "": the config's (ground by default)
@@ -90,6 +91,8 @@ bool parseArgs(int argc, char** argv, Options* o) {
       o->out = value;
     } else if (flag == "--stats") {
       o->stats = value;
+    } else if (flag == "--frame-log") {
+      o->frame_log = value;
     } else if (flag == "--camera-height") {
       o->camera_height = numberArg(flag, value);
       if (!(o->camera_height > 0 && o->camera_height < 100)) throw UsageError(flag + ": expected 0 < H < 100 m");
@@ -268,6 +271,7 @@ int run(const Options& o) {
   }
 
   std::vector<StampedPose> trajectory;
+  std::string frame_lines;  // --frame-log, written with the trajectory
   std::vector<double> ms;
   trajectory.reserve(n);
   ms.reserve(n);
@@ -291,6 +295,12 @@ int run(const Options& o) {
     }
     const FrameResult result = vo.process(frame);
     trajectory.push_back({frame.stamp, result.odom_to_camera});
+    if (!o.frame_log.empty()) {
+      char line[96];
+      std::snprintf(line, sizeof(line), "%zu %.9f %s %d %d %d ", i, frame.stamp, toString(result.status).c_str(),
+                    result.tracked, result.inliers, result.keyframe ? 1 : 0);
+      frame_lines += line + (result.issue.empty() ? std::string("-") : result.issue) + "\n";
+    }
     ms.push_back(result.ms);
     if (!o.quiet && (i + 1) * 20 / n > reported) {
       reported = (i + 1) * 20 / n;
@@ -311,6 +321,14 @@ int run(const Options& o) {
   std::string error;
   if (!writeTumTrajectory(o.out, trajectory, &error)) {
     std::fprintf(stderr, "vo_run: cannot write the trajectory: %s\n", error.c_str());
+    return 1;
+  }
+  const auto write_log = [&frame_lines](std::ostream& out) {
+    out << "# index stamp status tracked inliers keyframe issue\n" << frame_lines;
+    return static_cast<bool>(out);
+  };
+  if (!o.frame_log.empty() && !ssma_config::writeFileAtomically(o.frame_log, write_log, &error)) {
+    std::fprintf(stderr, "vo_run: cannot write the frame log: %s\n", error.c_str());
     return 1;
   }
   const auto write_stats = [&figures](std::ostream& out) {
