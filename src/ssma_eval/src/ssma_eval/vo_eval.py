@@ -22,9 +22,7 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
-import io
 import json
-import math
 import os
 import pathlib
 import sys
@@ -69,39 +67,17 @@ class _Drive:
 def read_tum(path: os.PathLike | str, name: str | None = None):
     """The evo PoseTrajectory3D of a TUM file, its lines checked first: EvalError names the file
     and line of a malformed one (not 8 numbers, non-finite, zero quaternion, stamp not increasing)."""
-    from evo.tools import file_interface
+    from evo.core.trajectory import PoseTrajectory3D
+
+    from ssma_learning.pose_file import PoseFileError
+    from ssma_learning.pose_file import read_tum as read_tum_arrays
 
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise EvalError(f"{path}: no such trajectory file")
     try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as err:
-        raise EvalError(f"{path}: cannot read it ({err})") from err
-    rows, last = [], None
-    for number, line in enumerate(lines, 1):
-        text = line.strip()
-        if not text or text.startswith("#"):
-            continue
-        where = f"{path}:{number}"
-        fields = text.split()
-        if len(fields) != 8:
-            raise EvalError(f"{where}: {len(fields)} fields, a TUM line has 8 (t x y z qx qy qz qw): {text[:80]!r}")
-        try:
-            values = [float(f) for f in fields]
-        except ValueError:
-            raise EvalError(f"{where}: not a number in {text[:80]!r}") from None
-        if not all(math.isfinite(v) for v in values):
-            raise EvalError(f"{where}: a value is not finite: {text[:80]!r}")
-        if math.hypot(*values[4:]) < 1e-6:
-            raise EvalError(f"{where}: the quaternion is zero")
-        if last is not None and values[0] <= last:
-            raise EvalError(f"{where}: stamp {fields[0]} is not after the one before ({last!r})")
-        last = values[0]
-        rows.append(" ".join(fields))
-    if not rows:
-        raise EvalError(f"{path}: no poses")
-    traj = file_interface.read_tum_trajectory_file(io.StringIO("\n".join(rows) + "\n"))
+        t, xyz, quat = read_tum_arrays(path, what="trajectory file", min_poses=1)
+    except PoseFileError as err:
+        raise EvalError(str(err)) from err
+    traj = PoseTrajectory3D(positions_xyz=xyz, orientations_quat_wxyz=quat[:, [3, 0, 1, 2]], timestamps=t)
     traj.name = name or path.stem
     return traj
 

@@ -65,12 +65,15 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: float) -> np.ndarray:
     return (math.sin((1.0 - u) * theta) / s) * q0 + (math.sin(u * theta) / s) * q1
 
 
-def read_tum(path: os.PathLike | str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def read_tum(
+    path: os.PathLike | str, what: str = "pose file", min_poses: int = 2
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(stamps, positions (n, 3), unit quaternions x y z w (n, 4)) of a TUM file; PoseFileError
-    names the file and line of a bad one."""
+    names the file and line of a bad one (``what`` the file is, when there is none; fewer than
+    ``min_poses`` poses are refused)."""
     path = pathlib.Path(path)
     if not path.is_file():
-        raise PoseFileError(f"{path}: no such pose file")
+        raise PoseFileError(f"{path}: no such {what}")
     try:
         lines = path.read_text().splitlines()
     except (OSError, UnicodeDecodeError) as err:
@@ -83,13 +86,13 @@ def read_tum(path: os.PathLike | str) -> tuple[np.ndarray, np.ndarray, np.ndarra
         where = f"{path}:{number}"
         fields = text.split()
         if len(fields) != 8:
-            raise PoseFileError(f"{where}: {len(fields)} fields, a TUM line has 8 (t x y z qx qy qz qw)")
+            raise PoseFileError(f"{where}: {len(fields)} fields, a TUM line has 8 (t x y z qx qy qz qw): {text[:80]!r}")
         try:
             values = [float(f) for f in fields]
         except ValueError:
             raise PoseFileError(f"{where}: not a number in {text[:80]!r}") from None
         if not all(math.isfinite(v) for v in values):
-            raise PoseFileError(f"{where}: a value is not finite")
+            raise PoseFileError(f"{where}: a value is not finite: {text[:80]!r}")
         norm = math.sqrt(sum(v * v for v in values[4:]))
         if norm < 1e-6:
             raise PoseFileError(f"{where}: the quaternion is zero")
@@ -97,7 +100,9 @@ def read_tum(path: os.PathLike | str) -> tuple[np.ndarray, np.ndarray, np.ndarra
             raise PoseFileError(f"{where}: stamp {fields[0]} is not after the one before ({last!r})")
         last = values[0]
         rows.append(values[:4] + [v / norm for v in values[4:]])
-    if len(rows) < 2:
-        raise PoseFileError(f"{path}: {len(rows)} poses, at least 2 are needed")
+    if not rows:
+        raise PoseFileError(f"{path}: no poses")
+    if len(rows) < min_poses:
+        raise PoseFileError(f"{path}: {len(rows)} poses, at least {min_poses} are needed")
     data = np.asarray(rows, float)
     return data[:, 0], data[:, 1:4], data[:, 4:8]
