@@ -152,8 +152,8 @@ def collect_results(run_dir: pathlib.Path) -> dict:
 
 
 def vo_pose_results(poses_dir: pathlib.Path) -> dict | None:
-    """Per world of the vo-learning stage: its poses' error against the truth (vo-poses' json) and
-    the odometry's frames and lost frames (vo_run's stats.json, where the stage ran it)."""
+    """Per world of the vo-learning stage: its poses' anchors and error against the truth (vo-poses'
+    poses.json); None without the stage's folder or any such file."""
     if not poses_dir.is_dir():
         return None
     out = {}

@@ -84,8 +84,8 @@ def anchored_poses(
     paired = np.abs(t_gt[nearest] - t_est) <= config.max_diff_s
     if not paired.any():
         raise VoPosesError(f"no odometry pose is within {config.max_diff_s} s of a ground-truth pose")
-    first = int(np.flatnonzero(paired)[0])  # the odometry before the ground truth starts has no anchor
     idx = np.flatnonzero(paired)
+    first = int(idx[0])  # the odometry before the ground truth starts has no anchor
     resets = idx[jump_indices(t_est[idx], gt[nearest[idx], :3, 3], config.teleport_speed)]
     anchors = [first] + ([int(k) for k in resets] if config.anchor == "resets" else [])
     out = np.empty_like(base[first:])
