@@ -260,3 +260,32 @@ def test_the_repository_config_loads():
     config = load_yaml(REPO / "config" / "learning.yaml")
     cfg = from_mapping(LabelerConfig, config.get("labeler"), "labeler")
     assert cfg.torque_threshold == pytest.approx(9.9)
+
+
+def test_window_statistics_are_those_of_each_window_alone():
+    """The windows are reduced a sample count at a time: each window's V_RMS, peaks and wheel
+    speed must be exactly what the window alone gives (jittered stamps and a gap: windows of
+    several sample counts, some too sparse to count)."""
+    rng = np.random.default_rng(3)
+    t_imu = np.cumsum(rng.uniform(0.008, 0.012, 3000))
+    t_imu = np.concatenate([t_imu[:1200], t_imu[1500:] + 0.0])  # a 3 s hole: sparse windows
+    t_state = np.cumsum(rng.uniform(0.018, 0.022, 1500))
+    az = G + rng.normal(0.0, 1.0, t_imu.size)
+    acc, torque = rng.uniform(0, 1, t_state.size), rng.normal(0, 5, t_state.size)
+    wheel = rng.uniform(0, 3, t_state.size)
+    cfg = LabelerConfig()
+    w = GoNoGoLabeler(cfg).label(t_imu, az, t_state, acc, torque, wheel).windows
+    assert w.valid.sum() > 20 and (~w.valid).sum() > 0
+    held = {  # each IMU sample: the newest state sample at or before it
+        name: v[np.clip(np.searchsorted(t_state, t_imu, side="right") - 1, 0, None)]
+        for name, v in (("acc", acc), ("torque", np.abs(torque)), ("wheel", wheel))
+    }
+    counts = set()
+    for k in np.flatnonzero(w.valid):
+        span = (t_imu >= w.start[k] - 1e-9) & (t_imu < w.start[k] + cfg.window - 1e-9)
+        counts.add(int(span.sum()))
+        assert w.rms[k] == vibration_rms(az[span])
+        assert w.accelerator[k] == np.quantile(held["acc"][span], cfg.peak_quantile)
+        assert w.torque[k] == np.quantile(held["torque"][span], cfg.peak_quantile)
+        assert w.wheel_speed[k] == np.median(held["wheel"][span])
+    assert len(counts) > 2  # several sample counts: the grouping is exercised

@@ -50,6 +50,10 @@ PlanningMap::PlanningMap(const GridGeometry& geometry, const CostParams& cost, c
   const double torque_limit = *std::max_element(steepest_.begin(), steepest_.end());
   for (double& s : steepest_)
     if (s < 0) s = torque_limit;
+  for (int cost = -1; cost <= 100; ++cost) {
+    class_of_cost_[cost + 1] = static_cast<int8_t>(classOfCost(cost));
+    penalty_of_cost_[cost + 1] = penaltyOfCost(cost);
+  }
   rebuild();
 }
 
@@ -160,9 +164,9 @@ void PlanningMap::rebuild() {
   obstacle_cells_ = steep_cells_ = marked_cells_ = 0;
   filled_ = filledCosts();
   for (size_t i = 0; i < n; ++i) {
-    const int cost = filled_[i] > 100 ? 100 : filled_[i];
-    class_[i] = static_cast<int8_t>(cost_params_.use_mobility ? classOfCost(cost) : cost_params_.unaware_class);
-    penalty_[i] = penaltyOfCost(cost);
+    const int at = filled_[i] < 0 ? 0 : 1 + std::min<int>(filled_[i], 100);  // class_of_cost_'s index
+    class_[i] = cost_params_.use_mobility ? class_of_cost_[at] : static_cast<int8_t>(cost_params_.unaware_class);
+    penalty_[i] = penalty_of_cost_[at];
     if (obstacle_[i]) {
       lethal_[i] = 1;
       ++obstacle_cells_;

@@ -249,16 +249,20 @@ class GoNoGoLabeler:
             after = np.searchsorted(t_imu, starts + cfg.window - _TIME_EPS, side="left")
             expected = cfg.window * _rate(t_imu)
             q = cfg.peak_quantile
-            for k in range(n):
-                span = slice(first[k], after[k])
-                if after[k] - first[k] < max(2, cfg.min_coverage * expected - _TIME_EPS):
-                    continue
-                valid[k] = True
-                stats["rms"][k] = vibration_rms(accel_z[span])
-                stats["accelerator"][k] = np.quantile(acc_held[span], q)
-                stats["torque"][k] = np.quantile(torque_held[span], q)
+            counts = after - first
+            valid = counts >= max(2, cfg.min_coverage * expected - _TIME_EPS)
+            # The windows of one sample count at once, a row each: the same reductions as one
+            # window at a time (row-wise over contiguous rows), ~10x faster (proprio_node
+            # labels its 12 s buffer at 10 Hz).
+            for count in np.unique(counts[valid]):
+                ks = np.flatnonzero(valid & (counts == count))
+                rows = first[ks, None] + np.arange(count)
+                z = accel_z[rows]
+                stats["rms"][ks] = np.sqrt(np.mean((z - z.mean(axis=1, keepdims=True)) ** 2, axis=1))
+                stats["accelerator"][ks] = np.quantile(acc_held[rows], q, axis=1)
+                stats["torque"][ks] = np.quantile(torque_held[rows], q, axis=1)
                 if wheel_held is not None:
-                    stats["wheel_speed"][k] = np.median(wheel_held[span])
+                    stats["wheel_speed"][ks] = np.median(wheel_held[rows], axis=1)
 
         applied = valid & (stats["accelerator"] > cfg.accelerator_applied)
         main, reference = vibration_drop(stats["rms"], applied, cfg)

@@ -4,6 +4,7 @@
 // the nearest lethal cell, the extra cost per metre and the mobility class of every cell.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -106,6 +107,10 @@ class PlanningMap {
   TiltConfig tilt_;
   bool slope_obstacles_;
   std::array<double, 3> steepest_{};  //!< rad per class
+  /// classOfCost and penaltyOfCost of every cost a cell holds (index 0: unexplored, 1 + c: cost c
+  /// in 0..100), computed once: rebuild prices 160 000 cells at the costmap's rate.
+  std::array<int8_t, 102> class_of_cost_{};
+  std::array<float, 102> penalty_of_cost_{};
   std::vector<int8_t> cost_;
   std::vector<uint8_t> obstacle_;
   std::vector<uint8_t> marks_;

@@ -29,6 +29,7 @@ import threading
 
 import rospy
 import tf2_ros
+import torch
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import Imu
 
@@ -245,6 +246,9 @@ class ProprioNode:
 
 def main() -> int:
     rospy.init_node("proprio")
+    # One thread: a window's LSTM is a few small products, and torch's default (a thread per
+    # core) kept both cores busy waiting on each other beside the simulator.
+    torch.set_num_threads(1)
     try:
         node = ProprioNode()
     except (ConfigError, CheckpointError) as err:
