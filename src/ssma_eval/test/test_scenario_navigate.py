@@ -165,3 +165,30 @@ def test_the_aware_map_is_cleared_at_the_first_goal_and_kept_over_the_world_unle
     assert NavigateConfig().map_memory == "world"
     args = cli.build_parser("navigate").parse_args(["navigate", "--out", str(tmp_path), "--map-memory", memory])
     assert main_config(args).map_memory == memory
+
+
+def test_the_launch_command_names_absolute_paths(tmp_path, monkeypatch):
+    """The nodes run in ROS_HOME: `ssma navigate --out runs/x` must not hand them runs/x (the
+    sim wrote its ground truth under ~/.ros and the goals never came)."""
+    from ssma_eval.navigate import NavigateConfig, launch_command
+
+    monkeypatch.chdir(tmp_path)
+    cmd = launch_command(pathlib.Path("/repo"), 1, pathlib.Path("runs/x"), NavigateConfig(arm="oracle"))
+    paths = dict(a.split(":=", 1) for a in cmd if "runs/x" in a)
+    assert paths["ground_truth_dir"] == str(tmp_path / "runs/x/ground_truth")
+    assert paths["heights_dir"] == str(tmp_path / "runs/x/ground_truth")
+    assert all(pathlib.Path(p).is_absolute() for p in paths.values()), paths
+
+
+def test_a_snapshot_throttles_the_sim_only_until_it_is_taken():
+    from ssma_eval.navigate import NavigateConfig, launch_command
+
+    def args(**kw):
+        cmd = launch_command(pathlib.Path("/repo"), 1, pathlib.Path("/o"), NavigateConfig(arm="aware", **kw))
+        return dict(a.split(":=", 1) for a in cmd if ":=" in a)
+
+    shot = args(snapshot_time=30.0)
+    assert shot["real_time_factor"] == "2.0" and shot["snapshot_release_real_time_factor"] == "0.0"
+    assert "snapshot_release_real_time_factor" not in args()  # no rviz, no throttle
+    slow = args(snapshot_time=30.0, real_time_factor=1.0)  # already slower than rviz needs
+    assert slow["real_time_factor"] == "1.0" and "snapshot_release_real_time_factor" not in slow

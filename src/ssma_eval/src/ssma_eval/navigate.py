@@ -78,7 +78,8 @@ class NavigateConfig:
     planner_config: str = ""  #: "": config/planner.yaml
     #: s of sim time of an rviz snapshot (config/rviz/navigate.rviz) into out/snapshots; 0: none
     snapshot_time: float = 0.0
-    #: the sim's real-time factor while rviz is up (it cannot keep up with an unthrottled sim)
+    #: the sim's real-time factor while rviz is up (it cannot keep up with an unthrottled sim);
+    #: once the snapshot is taken the sim goes back to real_time_factor (snapshot_node.py)
     snapshot_real_time_factor: float = 2.0
     #: rosbag record the costmaps and the planner's paths into out/planning.bag (the sim's bag has
     #: only what the sim publishes)
@@ -95,6 +96,7 @@ def world_config(root: pathlib.Path, out: pathlib.Path, steep_mounds: int) -> pa
 
 
 def launch_command(root: pathlib.Path, port: int, out: pathlib.Path, config: NavigateConfig) -> list[str]:
+    out = out.resolve()  # the nodes run in ROS_HOME: a relative path would name a folder there
     rtf = config.real_time_factor
     if config.snapshot_time > 0 and (rtf <= 0 or rtf > config.snapshot_real_time_factor):
         rtf = config.snapshot_real_time_factor
@@ -119,6 +121,8 @@ def launch_command(root: pathlib.Path, port: int, out: pathlib.Path, config: Nav
         cmd.append(f"planner_config:={config.planner_config}")
     if config.snapshot_time > 0:
         cmd += ["snapshots:=true", f"snapshot_times:=[{config.snapshot_time}]", f"out_dir:={out}"]
+        if rtf != config.real_time_factor:  # throttled for rviz: the arm's own pace once it is done
+            cmd.append(f"snapshot_release_real_time_factor:={config.real_time_factor}")
     if config.record_planning:
         cmd.append(f"planning_bag:={out / 'planning.bag'}")
     if config.arm == "oracle":  # the upper bound knows the ground's heights too
@@ -383,6 +387,7 @@ def run_arm(config: NavigateConfig, out: pathlib.Path, quiet: bool = False) -> t
     from ssma_learning.bev_labels import GroundTruthMap, TerrainHeights
 
     root = repo_root()
+    out = out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     (out / "logs").mkdir(exist_ok=True)
     world_config(root, out, config.steep_mounds)
