@@ -41,6 +41,8 @@
   <!-- rviz snapshots (config/rviz/navigate.rviz) at these sim times into out_dir/snapshots -->
   <arg name="snapshots" default="false"/>
   <arg name="snapshot_times" default="[20.0]"/>
+  <!-- the sim's real-time factor once the last snapshot is taken ("": keep real_time_factor) -->
+  <arg name="snapshot_release_real_time_factor" default=""/>
   <arg name="out_dir" default="/tmp"/>
   <!-- a rosbag of the costmaps and the planner's plans (the sim's bag has only its own topics); "": none -->
   <arg name="planning_bag" default=""/>
@@ -106,6 +108,8 @@
     <rosparam param="times" subst_value="true">$(arg snapshot_times)</rosparam>
     <param name="out_dir" value="$(arg out_dir)/snapshots"/>
     <param name="rviz_config" value="$(dirname)/../config/rviz/navigate.rviz"/>
+    <param if="$(eval snapshot_release_real_time_factor != '')" name="release_real_time_factor"
+           type="double" value="$(arg snapshot_release_real_time_factor)"/>
   </node>
   <node if="$(eval planning_bag != '')" pkg="rosbag" type="record" name="planning_record"
         args="-O $(arg planning_bag) /mobility/costmap /planner/global_plan /planner/path /planner/max_tilt"/>

@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 import unittest
 
 import numpy as np
@@ -15,6 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
+from std_msgs.msg import Float64
 
 from ssma_msgs.msg import DriveCommand, VehicleState
 from ssma_msgs.srv import ResetVehicle
@@ -203,6 +205,31 @@ class SimTopicsTest(unittest.TestCase):
         )
         self.assertEqual(proc.returncode, 2, proc.stdout + proc.stderr)
         self.assertIn("vehicle/mass", proc.stdout + proc.stderr)
+
+    def test_8_real_time_factor_set_at_run_time(self):
+        """~set_real_time_factor paces the sim from then on (snapshot_node releases a throttle
+        with it); a negative factor is refused, counted, and the pace stays."""
+        pub = rospy.Publisher("/sim/set_real_time_factor", Float64, queue_size=1, latch=True)
+
+        def pace(wall=4.0):
+            rospy.rostime.wallsleep(0.5)  # the new factor is in force
+            s0, w0 = sim_now(), time.monotonic()
+            rospy.rostime.wallsleep(wall)
+            return (sim_now() - s0) / (time.monotonic() - w0)
+
+        try:
+            pub.publish(Float64(0.5))
+            self.assertAlmostEqual(pace(), 0.5, delta=0.1)  # from the launch's 2.0
+            pub.publish(Float64(-1.0))
+            self.assertAlmostEqual(pace(), 0.5, delta=0.1)
+            values = {}
+            for status in self.diag.last.status:
+                if status.name == "ssma_sim: simulator":
+                    values = {kv.key: kv.value for kv in status.values}
+            self.assertEqual(values.get("refused_real_time_factors"), "1", values)
+            self.assertAlmostEqual(float(values.get("real_time_factor_set", "nan")), 0.5)
+        finally:
+            pub.publish(Float64(2.0))
 
 
 if __name__ == "__main__":

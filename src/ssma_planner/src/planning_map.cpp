@@ -105,6 +105,15 @@ void PlanningMap::markSteep(double x, double y) {
 
 void PlanningMap::clearMarks() { std::fill(marks_.begin(), marks_.end(), uint8_t(0)); }
 
+void PlanningMap::clearMarksNear(double x, double y, double radius) {
+  int c0, r0;
+  if (!geo_.cellOf(x, y, &c0, &r0)) return;
+  const int k = static_cast<int>(std::ceil(radius / geo_.resolution));
+  for (int r = std::max(0, r0 - k); r <= std::min(geo_.height - 1, r0 + k); ++r)
+    for (int c = std::max(0, c0 - k); c <= std::min(geo_.width - 1, c0 + k); ++c)
+      if (std::hypot(c - c0, r - r0) * geo_.resolution <= radius) marks_[static_cast<size_t>(r) * geo_.width + c] = 0;
+}
+
 int PlanningMap::classOfCost(int cost) const {
   if (cost < 0) return cost_params_.unknown_class;
   int best = 0;

@@ -3,6 +3,7 @@
 // not), and goals refused with a reason.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "ssma_planner/global_planner.h"
@@ -180,6 +181,46 @@ TEST(PlanningMap, UnexploredCellsNextToExploredOnesTakeTheNearestCost) {
   PlanningMap off = flatMap(c, 20.0, -1);
   addPatch(&off, 0.0, -1.0, 2.0, 1.0, 90);
   EXPECT_NEAR(off.penaltyAt(3.0, 0.0), off.penaltyOfCost(-1), 1e-4);
+}
+
+TEST(PlanningMap, EveryCostIsPricedAsPenaltyOfCost) {
+  // rebuild reads the class and penalty of a cell's cost from a table made once: each of the
+  // 102 costs a cell can hold (-1 unexplored, 0..100; beyond 100 as 100) must read as computed.
+  PlannerConfig c;
+  c.vehicle.wheelbase = c.vehicle.track = 0.0;  // no wheel reach: each cell alone
+  c.cost.unknown_fill = 0.0;
+  PlanningMap m = flatMap(c, 40.0, -1);
+  GridGeometry w;
+  w.resolution = 0.25;
+  w.origin_x = -10.0;
+  w.origin_y = 0.0;
+  w.width = 103;
+  w.height = 1;
+  std::vector<int8_t> costs(103);
+  for (int i = 0; i < 103; ++i) costs[i] = static_cast<int8_t>(i - 1);  // -1 .. 101
+  m.pasteCosts(w, costs);
+  m.rebuild();
+  for (int i = 0; i < 103; ++i) {
+    const double x = w.origin_x + (i + 0.5) * w.resolution, y = 0.125;
+    const int cost = std::min(i - 1, 100);
+    EXPECT_EQ(m.penaltyAt(x, y), m.penaltyOfCost(cost)) << "cost " << i - 1;
+    EXPECT_EQ(m.classAt(x, y), m.classOfCost(cost)) << "cost " << i - 1;
+  }
+}
+
+TEST(PlanningMap, MarksClearedNearAPointOnly) {
+  PlannerConfig c;
+  PlanningMap m = flatMap(c);
+  for (double x = -6.0; x <= 6.0; x += 0.25) m.markSteep(x, 0.0);
+  m.clearMarksNear(4.0, 0.0, 1.0);
+  m.rebuild();
+  EXPECT_EQ(m.clearanceAt(-4.0, 0.0), 0.0);  // still marked
+  EXPECT_EQ(m.clearanceAt(2.5, 0.0), 0.0);
+  EXPECT_GT(m.clearanceAt(4.0, 0.0), 0.5);  // cleared within 1 m
+  EXPECT_GT(m.clearanceAt(4.8, 0.0), 0.0);
+  m.clearMarks();
+  m.rebuild();
+  EXPECT_GT(m.clearanceAt(-4.0, 0.0), 1.0);
 }
 
 TEST(PlanningMap, PastesWindowsOnItsLattice) {

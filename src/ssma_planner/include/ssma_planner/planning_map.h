@@ -55,6 +55,8 @@ class PlanningMap {
   /// Ground found too steep while driving, at (x, y): lethal until clearMarks() (a new goal).
   void markSteep(double x, double y);
   void clearMarks();
+  /// Clears the marks within `radius` m of (x, y) only.
+  void clearMarksNear(double x, double y, double radius);
   int markedCells() const { return marked_cells_; }
   /// Ground heights (m, NaN unknown) laid out like pasteCosts' window.
   void pasteHeights(const GridGeometry& window, const std::vector<float>& height);

@@ -30,7 +30,7 @@ GridGeometry PlannerNodeConfig::geometry() const {
 const std::set<std::string>& plannerNodeKeys() {
   static const std::set<std::string> keys = {
       "map_frame", "odom_topic", "control_rate", "costs", "obstacles", "goal_tolerance", "replan_period",
-      "blocked_lookahead", "max_path_deviation", "costmap_timeout", "goal_timeout", "unreachable_timeout", "publish_passes", "backoff_distance", "backoff_speed", "backoff_turns", "heights_dir", "goal_settle", "idle_hold", "idle_hold_from", "costmap_sync", "costmap_sync_timeout", "grid"};
+      "blocked_lookahead", "max_path_deviation", "costmap_timeout", "goal_timeout", "unreachable_timeout", "publish_passes", "backoff_distance", "backoff_speed", "backoff_turns", "keep_marks", "keep_marks_clear", "slope_mark_length", "slope_mark_width", "heights_dir", "goal_settle", "idle_hold", "idle_hold_from", "costmap_sync", "costmap_sync_timeout", "grid"};
   return keys;
 }
 
@@ -55,6 +55,10 @@ PlannerNodeConfig loadPlannerNodeConfig(const YAML::Node& root, std::vector<ssma
   r.number("backoff_distance", &c.backoff_distance, 0.0, 20.0);
   r.positive("backoff_speed", &c.backoff_speed, 3.0);
   r.boolean("backoff_turns", &c.backoff_turns);
+  r.boolean("keep_marks", &c.keep_marks);
+  r.number("keep_marks_clear", &c.keep_marks_clear, 0.0, 100.0);
+  r.positive("slope_mark_length", &c.slope_mark_length, 50.0);
+  r.positive("slope_mark_width", &c.slope_mark_width, 50.0);
   r.string("heights_dir", &c.heights_dir);
   r.number("goal_settle", &c.goal_settle, 0.0, 60.0);
   r.number("idle_hold", &c.idle_hold, 0.0, 3600.0);

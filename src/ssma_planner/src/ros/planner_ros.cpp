@@ -277,10 +277,14 @@ std::string PlannerNode::setGoal(const geometry_msgs::PoseStamped& in, bool from
       return "no transform from the goal's frame '" + frame + "' to '" + params_.node.map_frame + "': " + e.what();
     }
   }
-  if (map_dirty_) {
-    map_.rebuild();
-    map_dirty_ = false;
-  }
+  // Steep or soft ground marked on the way to the last goal: learnt afresh, or kept but near
+  // this goal (keep_marks). Before the goal's check: an old mark does not refuse it.
+  if (params_.node.keep_marks)
+    map_.clearMarksNear(g.pose.position.x, g.pose.position.y, params_.node.keep_marks_clear);
+  else
+    map_.clearMarks();
+  map_.rebuild();
+  map_dirty_ = false;
   const std::string why = global_.checkGoal(map_, g.pose.position.x, g.pose.position.y);
   if (!why.empty()) return why;
   if (goal_ && goal_->from_action && action_->isActive() && !from_action) {
@@ -298,7 +302,6 @@ std::string PlannerNode::setGoal(const geometry_msgs::PoseStamped& in, bool from
   recovery_.reset();
   tilt_.reset();
   backoff_.active = false;
-  map_.clearMarks();  // steep ground marked on the way to the last goal: learnt afresh
   pitch_filtered_ = std::numeric_limits<double>::quiet_NaN();
   map_dirty_ = true;
   ++counts_["goals_accepted"];
@@ -562,13 +565,14 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
     // back off and plan round them.
     ++counts_["stops_low_ground"];
     return markAheadAndBackOff(t, pose, 0.5 * params_.planner.vehicle.length, params_.planner.teb.low_stop_horizon,
-                               true, tp.reason, "low ground ahead");
+                               true, tp.reason, "low ground ahead", 4.0);
   }
   if (tp.stop) {
     ++counts_[tp.passes[tp.chosen].band.collides ? "stops_collision" : "stops_slope"];
     if (!tp.passes[tp.chosen].band.collides)  // the slope ahead is beyond the vehicle: 2.5 m x 4 m of it
       return markAheadAndBackOff(t, pose, 0.5 * params_.planner.vehicle.length + params_.planner.global.clearance,
-                                 2.5, false, tp.reason, "a slope beyond the vehicle ahead");
+                                 params_.node.slope_mark_length, false, tp.reason, "a slope beyond the vehicle ahead",
+                                 params_.node.slope_mark_width);
     tilt_.reset();
     return hold(t, tp.reason);
   }
@@ -616,13 +620,14 @@ bool PlannerNode::loadHeights() {
 }
 
 void PlannerNode::markAheadAndBackOff(const ros::Time& t, const Pose2& pose, double from, double length, bool only_low,
-                                      const std::string& reason, const char* why) {
-  // The ground from `from` to `from + length` m ahead of base_link, 2 m either side (only its
-  // low-mobility cells with only_low), is lethal until the next goal; back off and plan round it.
+                                      const std::string& reason, const char* why, double width) {
+  // The ground from `from` to `from + length` m ahead of base_link, `width` m wide (only its
+  // low-mobility cells with only_low), is lethal until the next goal (keep_marks: longer);
+  // back off and plan round it.
   const double c0 = std::cos(pose.yaw), s0 = std::sin(pose.yaw);
   const double r = map_.geometry().resolution;
   for (double a = from; a <= from + length; a += 0.5 * r)
-    for (double l = -2.0; l <= 2.0; l += 0.5 * r) {
+    for (double l = -0.5 * width; l <= 0.5 * width; l += 0.5 * r) {
       const double x = pose.x + a * c0 - l * s0, y = pose.y + a * s0 + l * c0;
       if (!only_low || map_.classAt(x, y) == kLow) map_.markSteep(x, y);
     }

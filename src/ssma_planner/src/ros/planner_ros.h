@@ -156,10 +156,10 @@ class PlannerNode {
     double chord = 0.0;     //!< m from the start the arc ends at
   } backoff_;
   void startBackoff(const ros::Time& t, const Pose2& pose, const char* why);
-  /// A stop before ground the vehicle cannot take: marks it lethal (all of a box ahead, or its
-  /// low-mobility cells), then backs off (or holds) with `reason`.
+  /// A stop before ground the vehicle cannot take: marks it lethal (all of a box `length` x
+  /// `width` m ahead, or its low-mobility cells), then backs off (or holds) with `reason`.
   void markAheadAndBackOff(const ros::Time& t, const Pose2& pose, double from, double length, bool only_low,
-                           const std::string& reason, const char* why);
+                           const std::string& reason, const char* why, double width);
   /// Loads heights_dir's heights when they are there; true once loaded (or none wanted).
   bool loadHeights();
   bool heights_loaded_ = false;

@@ -44,6 +44,7 @@ SimNode::SimNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
                       std::to_string(config.sim.lockstep));
 
   sim_ = std::make_unique<Simulator>(config);
+  rtf_ = config.sim.real_time_factor;
   const World& w = sim_->world();
   ROS_INFO("sim: world seed %lu, %dx%d samples at %.2f m, %zu patches, %zu obstacles, fingerprint %016lx",
            static_cast<unsigned long>(w.seed), w.nx, w.ny, w.resolution, w.patches.size(), w.obstacles.size(),
@@ -73,6 +74,8 @@ SimNode::SimNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
   diag_pub_ = nh.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   drive_sub_ = nh.subscribe("cmd_drive", 10, &SimNode::onDriveCommand, this, ros::TransportHints().tcpNoDelay());
   twist_sub_ = nh.subscribe("cmd_vel", 10, &SimNode::onTwist, this, ros::TransportHints().tcpNoDelay());
+  // E.g. an rviz snapshot's throttle released once it is taken (snapshot_node.py).
+  rtf_sub_ = pnh.subscribe("set_real_time_factor", 2, &SimNode::onRealTimeFactor, this);
   ros::AdvertiseServiceOptions reset_options = ros::AdvertiseServiceOptions::create<ssma_msgs::ResetVehicle>(
       "reset_vehicle",
       [this](ssma_msgs::ResetVehicle::Request& req, ssma_msgs::ResetVehicle::Response& res) {
@@ -82,6 +85,19 @@ SimNode::SimNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
   reset_srv_ = pnh.advertiseService(reset_options);
   reset_spinner_ = std::make_unique<ros::AsyncSpinner>(1, &reset_queue_);
   reset_spinner_->start();
+}
+
+void SimNode::onRealTimeFactor(const std_msgs::Float64::ConstPtr& msg) {
+  // Runs on the sim's thread (ros::spinOnce in run()).
+  if (!std::isfinite(msg->data) || msg->data < 0.0) {
+    ++bad_rtf_;
+    ROS_WARN("sim: set_real_time_factor %g refused (a finite factor >= 0; 0: as fast as it runs)", msg->data);
+    return;
+  }
+  rtf_ = msg->data;
+  rtf_sim0_ = sim_->time();
+  rtf_wall0_ = wallSeconds();
+  ROS_INFO("sim: real-time factor %g from %.2f s of sim time", rtf_, rtf_sim0_);
 }
 
 double SimNode::wallSeconds() const {
@@ -97,6 +113,8 @@ void SimNode::run() {
     waitForDriverReady();
     wall_start_ = std::chrono::steady_clock::now();
   }
+  rtf_sim0_ = sim_->time();  // the factor counts from here (wall_start_)
+  rtf_wall0_ = wallSeconds();
   while (ros::ok()) {
     const SensorEvents ev = sim_->step();
     if (ev.clock) publishClock();
@@ -113,8 +131,8 @@ void SimNode::run() {
       applyDueCommands();
       if (lockstepTick()) waitForDriver();
     }
-    if (ev.clock && sc.real_time_factor > 0.0) {
-      const double ahead = sim_->time() / sc.real_time_factor - wallSeconds();
+    if (ev.clock && rtf_ > 0.0) {
+      const double ahead = (sim_->time() - rtf_sim0_) / rtf_ - (wallSeconds() - rtf_wall0_);
       if (ahead > 0) std::this_thread::sleep_for(std::chrono::duration<double>(ahead));
     }
     if (sc.stop_after > 0.0 && sim_->time() >= sc.stop_after) {

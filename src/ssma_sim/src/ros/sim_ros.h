@@ -22,6 +22,7 @@
 #include "ssma_sim/terrain_renderer.h"
 #include "bag_recorder.h"
 #include <geometry_msgs/Twist.h>
+#include <std_msgs/Float64.h>
 
 namespace ssma_sim {
 
@@ -64,6 +65,9 @@ class SimNode {
   bool lockstepTick() const { return lockstep_steps_ > 0 && sim_->steps() % lockstep_steps_ == 0; }
   void onDriveCommand(const ros::MessageEvent<const ssma_msgs::DriveCommand>& event);
   void onTwist(const geometry_msgs::Twist::ConstPtr& msg);
+  /// ~set_real_time_factor: the factor from now on (0: as fast as it runs); a negative or
+  /// non-finite one is refused and counted.
+  void onRealTimeFactor(const std_msgs::Float64::ConstPtr& msg);
   /// Service thread: hands the request to the sim's thread and waits for it to be done.
   bool onReset(ssma_msgs::ResetVehicle::Request& req, ssma_msgs::ResetVehicle::Response& res);
   /// Sim thread: performs the resets that are due now (in lockstep, those whose tick's
@@ -77,7 +81,7 @@ class SimNode {
   std::string ground_truth_dir_, stats_file_;
   ros::Publisher clock_pub_, imu_pub_, state_pub_, gps_pub_, image_pub_, info_pub_, odom_pub_;
   ros::Publisher terrain_pub_, terrain_type_pub_, terrain_display_pub_, marker_pub_, diag_pub_;
-  ros::Subscriber drive_sub_, twist_sub_;
+  ros::Subscriber drive_sub_, twist_sub_, rtf_sub_;
   ros::ServiceServer reset_srv_;
   // Resets are requested on a thread of their own and performed by the sim's thread at the
   // instant they belong to, so that when a reset happens does not depend on when it arrived.
@@ -125,6 +129,10 @@ class SimNode {
   double last_diag_wall_ = 0.0;
   double last_diag_sim_ = 0.0;
   double rtf_recent_ = 0.0;
+  // The real-time factor in force (SimConfig::real_time_factor until ~set_real_time_factor
+  // changes it) and the sim and wall times it took effect at.
+  double rtf_ = 0.0, rtf_sim0_ = 0.0, rtf_wall0_ = 0.0;
+  uint64_t bad_rtf_ = 0;  //!< refused ~set_real_time_factor messages
   std::vector<uint8_t> rgb_;
 };
 

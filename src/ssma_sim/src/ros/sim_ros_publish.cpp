@@ -273,6 +273,8 @@ void SimNode::publishDiagnostics() {
   };
   kv("sim_time_s", std::to_string(sim_->time()));
   kv("real_time_factor", std::to_string(rtf_recent_));
+  kv("real_time_factor_set", std::to_string(rtf_));
+  kv("refused_real_time_factors", std::to_string(bad_rtf_));
   kv("physics_steps", std::to_string(sim_->steps()));
   kv("camera_frames", std::to_string(camera_frames_));
   kv("render_ms_mean", std::to_string(camera_frames_ ? render_ms_total_ / camera_frames_ : 0.0));
