@@ -22,10 +22,10 @@ publish_passes: true            # planner/tilt_paths/deg_00 ... deg_40
 backoff_distance: 2.0           # m reversed after a stop before ground ahead or with no forward path (0: never)
 backoff_speed: 0.5              # m/s
 backoff_turns: false            # true: reverse on the clear arc (straight or tightest) facing the cheapest way on (tried: no better)
-keep_marks: false               # true: ground found too steep or soft stays lethal over the next goals (but near each goal)
+keep_marks: true                # ground found too steep or soft stays lethal over the next goals (but near each goal); false: per goal
 keep_marks_clear: 3.0           # m around a new goal where kept marks are cleared
-slope_mark_length: 2.5          # m of ground ahead marked lethal after a stop before a slope beyond the vehicle
-slope_mark_width: 4.0           # m, its width
+slope_mark_length: 5.0          # m of ground ahead marked lethal after a stop before a slope beyond the vehicle
+slope_mark_width: 6.0           # m, its width (with keep_marks: 13/20 aware goals against 10/20 with neither, 2.5 x 4)
 heights_dir: ""                 # a sim ground-truth folder whose heights are known in advance (the oracle); "": none
 goal_settle: 1.0                # s at rest after a goal is accepted (the vehicle settles after a reset); its time counts after
 idle_hold: 0.0                  # s (wall) a sim in lockstep is held at the first idle tick until a goal comes (0: never)

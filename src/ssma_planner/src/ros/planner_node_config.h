@@ -42,12 +42,15 @@ struct PlannerNodeConfig {
   /// Ground found too steep or too soft while driving (marked lethal) stays marked over the
   /// goals that follow, but within keep_marks_clear m of each new goal; false: every goal
   /// learns it afresh. For a vehicle sent on one errand after another over the same world.
-  bool keep_marks = false;
+  /// (With 5 x 6 m slope marks, the aware arm reached 13/20 goals against 10/20 with neither:
+  /// docs/experiments.md.)
+  bool keep_marks = true;
   double keep_marks_clear = 3.0;
   /// After a stop at a slope beyond the vehicle: the ground this long (m) ahead of the
-  /// footprint's clearance, slope_mark_width wide, is marked lethal.
-  double slope_mark_length = 2.5;
-  double slope_mark_width = 4.0;
+  /// footprint's clearance, slope_mark_width wide, is marked lethal (2.5 x 4 m before: the
+  /// planner went up the same mound's flank again a few metres over).
+  double slope_mark_length = 5.0;
+  double slope_mark_width = 6.0;
   /// A simulator ground-truth folder (its terrain.yaml and terrain_height.png) whose ground
   /// heights the planner knows in advance: the oracle's; "" none (slopes are found by the
   /// pitch while driving). Read once it exists (the simulator writes it as it starts).
