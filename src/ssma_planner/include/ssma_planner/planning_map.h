@@ -52,7 +52,8 @@ class PlanningMap {
   void pasteObstacles(const GridGeometry& window, const std::vector<uint8_t>& obstacle);
   /// One obstacle cell (x, y in m) more.
   void markObstacle(double x, double y);
-  /// Ground found too steep while driving, at (x, y): lethal until clearMarks() (a new goal).
+  /// Ground found too steep or soft while driving, at (x, y): lethal until cleared (clearMarks,
+  /// clearMarksNear: planner_node at a new goal).
   void markSteep(double x, double y);
   void clearMarks();
   /// Clears the marks within `radius` m of (x, y) only.

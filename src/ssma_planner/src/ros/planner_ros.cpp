@@ -569,7 +569,7 @@ void PlannerNode::drive(const ros::Time& t, const Pose2& pose, double speed, dou
   }
   if (tp.stop) {
     ++counts_[tp.passes[tp.chosen].band.collides ? "stops_collision" : "stops_slope"];
-    if (!tp.passes[tp.chosen].band.collides)  // the slope ahead is beyond the vehicle: 2.5 m x 4 m of it
+    if (!tp.passes[tp.chosen].band.collides)  // the slope ahead is beyond the vehicle: a box of it
       return markAheadAndBackOff(t, pose, 0.5 * params_.planner.vehicle.length + params_.planner.global.clearance,
                                  params_.node.slope_mark_length, false, tp.reason, "a slope beyond the vehicle ahead",
                                  params_.node.slope_mark_width);
@@ -622,8 +622,8 @@ bool PlannerNode::loadHeights() {
 void PlannerNode::markAheadAndBackOff(const ros::Time& t, const Pose2& pose, double from, double length, bool only_low,
                                       const std::string& reason, const char* why, double width) {
   // The ground from `from` to `from + length` m ahead of base_link, `width` m wide (only its
-  // low-mobility cells with only_low), is lethal until the next goal (keep_marks: longer);
-  // back off and plan round it.
+  // low-mobility cells with only_low), is lethal until the next goal (keep_marks: until a goal
+  // within keep_marks_clear of it); back off and plan round it.
   const double c0 = std::cos(pose.yaw), s0 = std::sin(pose.yaw);
   const double r = map_.geometry().resolution;
   for (double a = from; a <= from + length; a += 0.5 * r)
