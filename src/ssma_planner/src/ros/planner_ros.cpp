@@ -303,7 +303,6 @@ std::string PlannerNode::setGoal(const geometry_msgs::PoseStamped& in, bool from
   tilt_.reset();
   backoff_.active = false;
   pitch_filtered_ = std::numeric_limits<double>::quiet_NaN();
-  map_dirty_ = true;
   ++counts_["goals_accepted"];
   ROS_INFO("planner: goal (%.2f, %.2f) accepted, driving from %.2f s", goal_->x, goal_->y, start.toSec());
   if (!held_ticks_.empty()) releaseHold("a goal");
