@@ -178,7 +178,10 @@ size_t MobilityMap::addVisual(const Eigen::Isometry3d& bev, const BevGrid& g, do
 
 // ---------------------------------------------------------------- persistence
 
-void MobilityMap::clear() { tree_->clear(); }
+void MobilityMap::clear() {
+  tree_->clear();
+  grid_cache_valid_ = false;
+}
 
 bool MobilityMap::save(const std::string& base, std::string* error) const {
   const std::filesystem::path parent = std::filesystem::path(base).parent_path();
@@ -225,6 +228,7 @@ bool MobilityMap::load(const std::string& path, std::string* error) {
   }
   configureTree(*tree);
   tree_ = std::move(tree);
+  grid_cache_valid_ = false;
   return true;
 }
 

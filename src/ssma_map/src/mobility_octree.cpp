@@ -16,6 +16,7 @@
 #include <sstream>
 
 #include "ssma_map/morton.h"
+#include "tree_walk.h"
 
 namespace ssma_map {
 
@@ -111,14 +112,15 @@ bool MobilityOcTree::pruneNode(MobilityOcTreeNode* node) {
   return true;
 }
 
-void MobilityOcTree::finishInner(MobilityOcTreeNode* node, bool evidence_changed) {
-  if (pruneNode(node)) return;
+bool MobilityOcTree::finishInner(MobilityOcTreeNode* node, bool evidence_changed) {
+  if (pruneNode(node)) return true;
   // Occupancy batches only create evidence-free children or expand a merged node into copies of
   // itself, so the children's mean evidence is unchanged and only occupancy needs redoing.
   if (evidence_changed)
     node->updateOccupancyChildren();
   else
     node->OcTreeNode::updateOccupancyChildren();
+  return false;
 }
 
 // One walk over a Morton-sorted batch: the items under each child form a contiguous range,
@@ -129,12 +131,18 @@ void MobilityOcTree::applySorted(MobilityOcTreeNode* node, unsigned depth, bool 
                                  const typename Op::Item* end, Op& op) {
   if (depth == tree_depth) {
     for (const typename Op::Item* it = begin; it != end; ++it) op.leaf(node, *it);
+    if (Op::kChangesEvidence) {
+      const octomap::OcTreeKey k = op.key(*begin);
+      evidence_changed_.add(k[0], k[1], 1);
+      evidence_extent_.add(k[0], k[1], 1);
+    }
     return;
   }
   if (!nodeHasChildren(node) && !created) {
     // A pruned leaf: leave it whole when no item would change it (e.g. free space that
     // is already at the clamping bound and is seen free again).
     if (op.unchanged(node, begin, end)) return;
+    if (node->hasEvidence()) noteEvidenceChange(op.key(*begin), depth);  // its columns sum new leaves
     expandNode(node);
   }
   const typename Op::Item* it = begin;
@@ -156,7 +164,17 @@ void MobilityOcTree::applySorted(MobilityOcTreeNode* node, unsigned depth, bool 
     applySorted(c, depth + 1, child_created, it, group_end, op);
     it = group_end;
   }
-  finishInner(node, Op::kChangesEvidence);
+  if (finishInner(node, Op::kChangesEvidence) && node->hasEvidence()) noteEvidenceChange(op.key(*begin), depth);
+}
+
+void MobilityOcTree::noteEvidenceChange(const octomap::OcTreeKey& inside, unsigned depth) {
+  const unsigned size = 1u << (tree_depth - depth), mask = ~(size - 1u);
+  evidence_changed_.add(inside[0] & mask, inside[1] & mask, size);
+}
+
+void MobilityOcTree::clear() {
+  OccupancyOcTreeBase<MobilityOcTreeNode>::clear();
+  evidence_extent_ = evidence_changed_ = ColumnBox();
 }
 
 namespace {
@@ -168,6 +186,7 @@ struct OccupancyOp {
   const Item* base = nullptr;      // first item of the batch
   const uint32_t* hits = nullptr;  // hits[i]: hits among the first i items; null: misses create too
   unsigned child(Item v, unsigned depth) const { return mortonChild(v, depth, 1); }
+  octomap::OcTreeKey key(Item v) const { return mortonKey(v >> 1); }
   bool creates(const Item* b, const Item* e) const { return !hits || hits[e - base] != hits[b - base]; }
   void leaf(MobilityOcTreeNode* n, Item v) const {
     const float x = n->getLogOdds() + ((v & 1u) ? hit : miss);
@@ -189,6 +208,7 @@ struct EvidenceOp {
   EvidenceRule rule;
   float lo, hi;
   unsigned child(const Item& u, unsigned depth) const { return mortonChild(u.code, depth, 0); }
+  octomap::OcTreeKey key(const Item& u) const { return mortonKey(u.code); }
   bool creates(const Item*, const Item*) const { return true; }
   bool unchanged(const MobilityOcTreeNode*, const Item*, const Item*) const { return false; }
   void leaf(MobilityOcTreeNode* n, const Item& u) const {
@@ -344,6 +364,10 @@ std::istream& MobilityOcTree::readData(std::istream& s) {
     return s;
   }
   tree_size = calcNumNodes();
+  detail::forEachLeaf(*this, true, [&](const MobilityOcTreeNode*, const octomap::OcTreeKey& k, unsigned size) {
+    evidence_extent_.add(k[0], k[1], size);
+  });
+  evidence_changed_ = evidence_extent_;
   return s;
 }
 

@@ -12,14 +12,17 @@ namespace detail {
 
 constexpr unsigned kTreeDepth = 16;
 
-// Calls f(node, min_key, size_in_voxels) for every leaf; with evidence_only, subtrees
-// without class evidence are skipped (inner nodes carry the union of their children's
-// sources, see MobilityOcTreeNode::updateOccupancyChildren).
+// Calls f(node, min_key, size_in_voxels) for every leaf that overlaps the columns of `box`, in
+// depth-first child order (restricting the box skips subtrees, it does not reorder the rest);
+// with evidence_only, subtrees without class evidence are skipped (inner nodes carry the union
+// of their children's sources, see MobilityOcTreeNode::updateOccupancyChildren).
 template <class F>
 void forEachLeaf(const MobilityOcTree& tree, const MobilityOcTreeNode* node, unsigned depth,
-                 const octomap::OcTreeKey& min_key, bool evidence_only, F& f) {
+                 const octomap::OcTreeKey& min_key, bool evidence_only, const ColumnBox& box, F& f) {
   if (evidence_only && !node->hasEvidence()) return;
   const unsigned size = 1u << (kTreeDepth - depth);
+  if (min_key[0] > box.x1 || min_key[0] + size - 1 < box.x0 || min_key[1] > box.y1 || min_key[1] + size - 1 < box.y0)
+    return;
   if (!tree.nodeHasChildren(node)) {
     f(node, min_key, size);
     return;
@@ -31,13 +34,20 @@ void forEachLeaf(const MobilityOcTree& tree, const MobilityOcTreeNode* node, uns
     k[0] += (i & 1) ? half : 0;
     k[1] += (i & 2) ? half : 0;
     k[2] += (i & 4) ? half : 0;
-    forEachLeaf(tree, tree.getNodeChild(node, i), depth + 1, k, evidence_only, f);
+    forEachLeaf(tree, tree.getNodeChild(node, i), depth + 1, k, evidence_only, box, f);
   }
 }
 
+// Every column's leaves.
+inline ColumnBox allColumns() {
+  ColumnBox b;
+  b.add(0, 0, 1u << kTreeDepth);
+  return b;
+}
+
 template <class F>
-void forEachLeaf(const MobilityOcTree& tree, bool evidence_only, F f) {
-  if (tree.getRoot()) forEachLeaf(tree, tree.getRoot(), 0, octomap::OcTreeKey(0, 0, 0), evidence_only, f);
+void forEachLeaf(const MobilityOcTree& tree, bool evidence_only, F f, const ColumnBox& box = allColumns()) {
+  if (tree.getRoot()) forEachLeaf(tree, tree.getRoot(), 0, octomap::OcTreeKey(0, 0, 0), evidence_only, box, f);
 }
 
 // Marks (x, y) key columns in a bitmap over the tree's extent and counts them.

@@ -337,3 +337,88 @@ TEST(MobilityMap, ClearForgetsEverything) {
   EXPECT_EQ(map.exploredGridSpec().width, 0);
   EXPECT_EQ(map.stats().explored_area_m2, 0.0);
 }
+
+namespace {
+
+// The explored extent walked from the tree through OctoMap's own leaf iterator, independent of
+// the tree's running bookkeeping.
+GridSpec walkedExploredSpec(const MobilityMap& map) {
+  const MobilityOcTree& t = map.tree();
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  for (auto it = t.begin_leafs(), end = t.end_leafs(); it != end; ++it) {
+    if (!it->hasEvidence()) continue;
+    const double h = 0.5 * (it.getSize() - t.getResolution());  // centre to the outer voxels' centres
+    x0 = std::min(x0, it.getX() - h), x1 = std::max(x1, it.getX() + h);
+    y0 = std::min(y0, it.getY() - h), y1 = std::max(y1, it.getY() + h);
+  }
+  GridSpec s;
+  const GridConfig& g = map.config().grid;
+  s.resolution = g.resolution;
+  if (x0 > x1) return s;
+  const auto cell = [&](double v, double anchor) { return std::floor((v - anchor) / g.resolution + 0.5 + 1e-9); };
+  s.origin_x = g.anchor_x + cell(x0, g.anchor_x) * g.resolution;
+  s.origin_y = g.anchor_y + cell(y0, g.anchor_y) * g.resolution;
+  s.width = static_cast<int>(cell(x1, g.anchor_x) - cell(x0, g.anchor_x) + 1);
+  s.height = static_cast<int>(cell(y1, g.anchor_y) - cell(y0, g.anchor_y) + 1);
+  return s;
+}
+
+void expectSameGrid(const ClassGrid& a, const ClassGrid& b, const std::string& when) {
+  ASSERT_TRUE(a.spec.sameAs(b.spec)) << when << ": " << a.spec.width << "x" << a.spec.height << " vs "
+                                     << b.spec.width << "x" << b.spec.height;
+  EXPECT_EQ(a.classes, b.classes) << when;
+  EXPECT_EQ(a.explored, b.explored) << when;
+  EXPECT_EQ(a.sources, b.sources) << when;
+  EXPECT_EQ(a.probabilities, b.probabilities) << when;  // bit for bit: the same sums in the same order
+}
+
+}  // namespace
+
+TEST(MobilityMap, KeptExploredGridIsTheFullGridAfterEveryChange) {
+  // A drive over wavy ground with patches of each class: clouds (occupancy, prunes and splits),
+  // BEV frames ahead and footprints under the vehicle, the kept grid compared after each step
+  // with the grid summed over the whole tree on the extent walked independently.
+  MobilityMap map;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> noise(-0.02f, 0.02f);
+  const auto ground = [](double x, double y) { return 0.3 * std::sin(0.4 * x) * std::cos(0.3 * y); };
+  std::vector<float> bev(3 * 30 * 40);
+  int compared = 0;
+  for (int step = 0; step < 60; ++step) {
+    const double s = 0.5 * step, x = s, y = 2.0 * std::sin(s / 6.0), yaw = std::atan(std::cos(s / 6.0) / 3.0);
+    std::vector<Eigen::Vector3f> pts;
+    for (double dx = 1.0; dx < 8.0; dx += 0.07)
+      for (double dy = -3.0; dy < 3.0; dy += 0.07) {
+        const double px = x + dx * std::cos(yaw) - dy * std::sin(yaw), py = y + dx * std::sin(yaw) + dy * std::cos(yaw);
+        pts.emplace_back(px, py, ground(px, py) + noise(rng));
+      }
+    map.insertPointCloud(pts, Eigen::Vector3d(x, y, ground(x, y) + 1.0));
+    for (int i = 0; i < 30 * 40; ++i) {
+      const int cls = ((i / 40) / 10 + step / 7) % 3;  // bands of each class, shifting as it drives
+      for (int c = 0; c < 3; ++c) bev[3 * i + c] = c == cls ? 0.8f : 0.1f;
+    }
+    Eigen::Isometry3d bev_pose = pose(x, y, ground(x, y) + 0.17, yaw);
+    map.addVisual(bev_pose, bevGrid(30, 40, bev, 1.5, -2.0));
+    map.addProprioceptive(pose(x, y, ground(x, y) + 0.17, yaw),
+                          step % 3 == 0 ? std::array<float, 3>{0.7f, 0.2f, 0.1f} : std::array<float, 3>{0.1f, 0.2f, 0.7f});
+    if (step % 4 == 1) continue;  // changes of several steps between some publications
+    const GridSpec walked = walkedExploredSpec(map);
+    ASSERT_TRUE(map.exploredGridSpec().sameAs(walked)) << "step " << step;
+    expectSameGrid(map.exploredClassGrid(), map.classGrid(walked), "step " + std::to_string(step));
+    ++compared;
+  }
+  EXPECT_GT(compared, 40);
+  EXPECT_GT(map.exploredGridSpec().size(), 3000u);  // the drive grew the grid well past its start (306 m^2)
+  // Cleared, and reloaded from a file: the kept grid starts over.
+  const std::string dir = tempDir("kept_grid");
+  std::string error;
+  ASSERT_TRUE(map.save(dir + "/m", &error)) << error;
+  const ClassGrid before = map.classGrid(map.exploredGridSpec());
+  map.clear();
+  EXPECT_EQ(map.exploredClassGrid().spec.size(), 0u);
+  ASSERT_TRUE(map.load(dir + "/m.ot", &error)) << error;
+  expectSameGrid(map.exploredClassGrid(), before, "after load");
+  map.addProprioceptive(pose(3.0, 0.5, ground(3.0, 0.5) + 0.17, 0.0), {0.9f, 0.05f, 0.05f});
+  expectSameGrid(map.exploredClassGrid(), map.classGrid(walkedExploredSpec(map)), "after load and a footprint");
+  std::filesystem::remove_all(dir);
+}

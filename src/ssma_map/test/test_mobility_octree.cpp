@@ -345,3 +345,33 @@ TEST(MobilityOcTree, EveryTruncationAndRandomDataIsRefused) {
     }
   }
 }
+
+TEST(MobilityOcTree, EvidenceChangesCoverSplitAndMergedVoxels) {
+  // The class grid re-sums only the columns in takeEvidenceChanges(): every column whose
+  // evidence leaves changed must be in it, a merged voxel's whole extent when it is split or
+  // merged by an occupancy update (which changes no evidence value).
+  MobilityOcTree tree(0.1);
+  addSlab(tree, 0, 0);
+  const octomap::OcTreeKey first = tree.coordToKey(0.05, 0.05, 0.05);
+  ColumnBox slab;
+  slab.add(first[0], first[1], 16);
+  EXPECT_TRUE(tree.takeEvidenceChanges() == slab);
+  EXPECT_TRUE(tree.evidenceExtent() == slab);
+  EXPECT_TRUE(tree.takeEvidenceChanges().empty());
+  // One voxel seen free: its merged 2 x 2 x 2 parent is split (and not merged again).
+  const octomap::OcTreeKey k = tree.coordToKey(0.55, 0.55, 0.05);
+  ASSERT_EQ(tree.search(k, 15), tree.search(k));  // the voxel is part of a merged node
+  ColumnBox parent;
+  parent.add(k[0] & ~1u, k[1] & ~1u, 2);
+  tree.applyOccupancy({mortonCode(k) << 1});
+  EXPECT_NE(tree.search(k, 15), tree.search(k));
+  EXPECT_TRUE(tree.takeEvidenceChanges() == parent);
+  // Seen occupied again, it is back at the clamping bound and the eight merge again.
+  tree.applyOccupancy({mortonCode(k) << 1 | 1u});
+  EXPECT_EQ(tree.search(k, 15), tree.search(k));
+  EXPECT_TRUE(tree.takeEvidenceChanges() == parent);
+  EXPECT_TRUE(tree.evidenceExtent() == slab);  // splits and merges move no evidence
+  tree.clear();
+  EXPECT_TRUE(tree.evidenceExtent().empty());
+  EXPECT_TRUE(tree.takeEvidenceChanges().empty());
+}

@@ -99,6 +99,10 @@ class MobilityMap {
   /// The grid spec on the configured lattice (grid resolution and anchor) that just covers
   /// every column with class evidence; width = height = 0 when there is none.
   GridSpec exploredGridSpec() const;
+  /// classGrid(exploredGridSpec()), kept between calls: only the cells whose columns changed
+  /// since the last call are summed again (what map_node publishes at 5 Hz; a full grid walks
+  /// every leaf, ~20 ms at 1,700 m^2). The reference stays valid until the next call.
+  const ClassGrid& exploredClassGrid();
   /// Costs 0-100 (-1 unexplored) of a class grid with the configured class costs.
   std::vector<int8_t> costGrid(const ClassGrid& grid) const;
   /// Every voxel with class evidence (pruned voxels once, with their size).
@@ -129,12 +133,16 @@ class MobilityMap {
   octomap::OcTreeKey surfaceKey(double x, double y, double z) const;
   std::array<float, 3> logRatio(const float* probs, double weight) const;
   void applyMerged(std::vector<EvidenceUpdate>& updates);
+  /// Fills the cells (cc0..cc1, cr0..cr1) of `grid` (inclusive) from the tree, all else untouched.
+  void classCells(ClassGrid& grid, int cc0, int cr0, int cc1, int cr1) const;
 
   MapConfig config_;
   std::unique_ptr<MobilityOcTree> tree_;
   PointCloudIntegrator integrator_;
   EvidenceRule rule_;
   std::array<double, 3> log_prior_;
+  ClassGrid grid_cache_;  //!< exploredClassGrid()'s last result
+  bool grid_cache_valid_ = false;
 };
 
 }  // namespace ssma_map

@@ -6,6 +6,7 @@
 
 #include <octomap/OccupancyOcTreeBase.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <iosfwd>
@@ -88,6 +89,23 @@ struct EvidenceUpdate {
   EvidenceSource source;                     //!< who observed it
 };
 
+/// A rectangle of (x, y) key columns, bounds inclusive; empty while x0 > x1.
+struct ColumnBox {
+  unsigned x0 = 0xffffffffu, y0 = 0xffffffffu, x1 = 0, y1 = 0;
+  bool empty() const { return x0 > x1; }
+  /// Grows the box over the `size` x `size` columns from (kx, ky).
+  void add(unsigned kx, unsigned ky, unsigned size) {
+    x0 = std::min(x0, kx), y0 = std::min(y0, ky);
+    x1 = std::max(x1, kx + size - 1), y1 = std::max(y1, ky + size - 1);
+  }
+  void add(const ColumnBox& o) {
+    if (o.empty()) return;
+    add(o.x0, o.y0, 1);
+    add(o.x1, o.y1, 1);
+  }
+  bool operator==(const ColumnBox& o) const { return x0 == o.x0 && y0 == o.y0 && x1 == o.x1 && y1 == o.y1; }
+};
+
 /// Limits applied when evidence is added; see MobilityMap's fusion rules.
 struct EvidenceRule {
   float class_clamp = 7.0f;                  //!< nats: no class falls further behind the best
@@ -131,6 +149,20 @@ class MobilityOcTree : public octomap::OccupancyOcTreeBase<MobilityOcTreeNode> {
   /// voxel are applied one after the other).
   void applyEvidence(const std::vector<EvidenceUpdate>& sorted, const EvidenceRule& rule);
 
+  /// Removes every node and resets the evidence bookkeeping below (hides OctoMap's clear()).
+  void clear();
+  /// The columns holding class evidence: the box of every voxel that ever received some since the
+  /// tree was cleared or read (evidence is never removed from a voxel, only merged or split).
+  const ColumnBox& evidenceExtent() const { return evidence_extent_; }
+  /// The columns whose evidence-carrying leaves changed (new evidence, a merge or a split of a
+  /// voxel with evidence) since the last call, and resets that box. A column outside it sums
+  /// the same leaves in the same order as before, so its class grid cell is unchanged.
+  ColumnBox takeEvidenceChanges() {
+    const ColumnBox b = evidence_changed_;
+    evidence_changed_ = ColumnBox();
+    return b;
+  }
+
   /// Writes the occupancy as an OctoMap .bt stream with id "OcTree", so octovis and the
   /// octomap tools open it. Const: unlike writeBinary() it does not alter the tree.
   bool writeOccupancyBinary(std::ostream& s) const;
@@ -149,9 +181,13 @@ class MobilityOcTree : public octomap::OccupancyOcTreeBase<MobilityOcTreeNode> {
   void applySorted(MobilityOcTreeNode* node, unsigned depth, bool created, const typename Op::Item* begin,
                    const typename Op::Item* end, Op& op);
   bool readNodesChecked(MobilityOcTreeNode* node, unsigned depth, std::istream& s);
-  void finishInner(MobilityOcTreeNode* node, bool evidence_changed);
+  /// Prunes `node` or re-aggregates it from its children; true when pruned.
+  bool finishInner(MobilityOcTreeNode* node, bool evidence_changed);
+
+  void noteEvidenceChange(const octomap::OcTreeKey& inside, unsigned depth);
 
   unsigned evidence_tolerance_ = 2;
+  ColumnBox evidence_extent_, evidence_changed_;
   std::vector<uint32_t> hit_prefix_;
 
   /// Registers the type with AbstractOcTree once, so .ot files of it can be read by name.

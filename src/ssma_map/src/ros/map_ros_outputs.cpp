@@ -58,8 +58,8 @@ void MapNode::publishProducts(bool always) {
   const bool markers = cfg_.markers && markers_dirty_ && (always || marker_pub_.getNumSubscribers() > 0);
   if (grid) {
     grid_dirty_ = false;
-    const GridSpec spec = map_.exploredGridSpec();
-    const ClassGrid classes = map_.classGrid(spec);
+    const ClassGrid& classes = map_.exploredClassGrid();
+    const GridSpec& spec = classes.spec;
     nav_msgs::OccupancyGrid m;
     m.header.stamp = stamp_override_.isZero() ? ros::Time::now() : stamp_override_;
     m.header.frame_id = cfg_.map_frame;

@@ -5,7 +5,9 @@
 // a bird's-eye view of class probabilities ahead, and the vehicle reports a proprioceptive
 // estimate every 0.1 m. Timed separately: point insertion (and, with --baseline, OctoMap's
 // own insertPointCloud(discretize, lazy) + updateInnerOccupancy on the same clouds), visual
-// and proprioceptive evidence. Memory is OcTree::memoryUsage() per square metre.
+// and proprioceptive evidence, and the class grid map_node publishes after each scan (kept
+// between scans, MobilityMap::exploredClassGrid) against the full grid summed over the whole
+// tree every tenth scan (the two must be equal). Memory is OcTree::memoryUsage() per square metre.
 //
 // With --load FILE.ot it instead times, on that saved map, what map_node does every publish
 // period (stats, explored grid spec, class grid, cost grid, class voxels): the cost of a big map.
@@ -216,7 +218,9 @@ int main(int argc, char** argv) {
 
   const long rss0 = rssBytes();
   MobilityMap map(config);
-  double t_cloud = 0, t_visual = 0, t_proprio = 0;
+  double t_cloud = 0, t_visual = 0, t_proprio = 0, t_kept = 0, t_full = 0, last_full_ms = 0;
+  int full_grids = 0;
+  bool kept_equal = true;
   size_t visual_columns = 0, proprio_columns = 0, proprio_estimates = 0;
   const int proprio_per_scan = std::max(1, static_cast<int>(std::lround(spacing / 0.1)));
   for (int k = 0; k < scans; ++k) {
@@ -240,6 +244,19 @@ int main(int argc, char** argv) {
     t_cloud += seconds(t0, t1);
     t_visual += seconds(t1, t2);
     t_proprio += seconds(t2, t3);
+    // What map_node does at each costmap publication: the kept grid, and every tenth scan the
+    // full one for comparison (they must be equal bit for bit).
+    const ClassGrid& kept = map.exploredClassGrid();
+    t_kept += seconds(t3, Clock::now());
+    if (k % 10 == 9 || k == scans - 1) {
+      const auto t4 = Clock::now();
+      const ClassGrid full = map.classGrid(map.exploredGridSpec());
+      t_full += seconds(t4, Clock::now());
+      ++full_grids;
+      kept_equal = kept_equal && full.spec.sameAs(kept.spec) && full.classes == kept.classes &&
+                   full.sources == kept.sources && full.probabilities == kept.probabilities;
+      last_full_ms = 1e3 * seconds(t4, Clock::now());
+    }
   }
   const long rss1 = rssBytes();
   const MapStats st = map.stats();
@@ -280,6 +297,10 @@ int main(int argc, char** argv) {
               proprio_estimates / t_proprio, proprio_columns / t_proprio);
   std::printf("  \"class_evidence_updates_per_second\": %.0f,\n",
               (visual_columns + proprio_columns) / (t_visual + t_proprio));
+  std::printf("  \"kept_grid_ms_per_scan\": %.2f,\n  \"full_grid_ms_mean\": %.2f,\n", 1e3 * t_kept / scans,
+              1e3 * t_full / std::max(1, full_grids));
+  std::printf("  \"full_grid_ms_last\": %.2f,\n  \"kept_grid_equals_full\": %s,\n", last_full_ms,
+              kept_equal ? "true" : "false");
   std::printf("  \"tree_nodes\": %zu,\n  \"tree_memory_bytes\": %zu,\n", st.nodes, st.memory_bytes);
   std::printf("  \"mapped_area_m2\": %.1f,\n  \"explored_area_m2\": %.1f,\n", st.mapped_area_m2, st.explored_area_m2);
   std::printf("  \"bytes_per_mapped_m2\": %.0f,\n", st.memory_bytes / st.mapped_area_m2);
