@@ -87,7 +87,9 @@ class MapNode {
   void onCloud(const sensor_msgs::PointCloud2::ConstPtr& msg);
   bool onSave(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
   bool onClear(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
-  void publishProducts(bool always);
+  /// grids_always: publish the grids whether or not anyone listens (a consumer waits for each
+  /// boundary's stamp); markers_always: the markers too (a clear's DELETE).
+  void publishProducts(bool grids_always, bool markers_always = false);
   void publishMarkers();
   void publishDiagnostics();
   /// false (counted in `count`) when `stamp` is too far from ROS time (NodeConfig::max_stamp_*).

@@ -49,13 +49,14 @@ void MapNode::autosave() {
   ++autosaves_;
 }
 
-void MapNode::publishProducts(bool always) {
-  // Lazy, as ROS publishers go: a product nobody subscribes to is not built (at 9,000 m2 the
-  // grids take ~90 ms and the marker cubes ~135 ms of tree walking each). It stays dirty, so a
-  // subscriber that connects later gets the current map at the next period, after the latched
-  // (possibly older) copy. `always`: publish regardless (clear_map's empty grids).
-  const bool grid = grid_dirty_ && (always || grid_pub_.getNumSubscribers() > 0 || cost_pub_.getNumSubscribers() > 0);
-  const bool markers = cfg_.markers && markers_dirty_ && (always || marker_pub_.getNumSubscribers() > 0);
+void MapNode::publishProducts(bool grids_always, bool markers_always) {
+  // Lazy, as ROS publishers go: a product nobody subscribes to is not built (the marker cubes
+  // take ~135 ms of tree walking at 9,000 m2, and a latched publisher serialises every message
+  // even without subscribers). It stays dirty, so a subscriber that connects later gets the
+  // current map at the next period, after the latched (possibly older) copy.
+  const bool grid =
+      grid_dirty_ && (grids_always || grid_pub_.getNumSubscribers() > 0 || cost_pub_.getNumSubscribers() > 0);
+  const bool markers = cfg_.markers && markers_dirty_ && (markers_always || marker_pub_.getNumSubscribers() > 0);
   if (grid) {
     grid_dirty_ = false;
     const ClassGrid& classes = map_.exploredClassGrid();
@@ -229,7 +230,7 @@ bool MapNode::onClear(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& 
   map_.clear();
   unsaved_ = true;    // an autosave then holds the empty map, which a respawned node resumes
   grid_dirty_ = markers_dirty_ = true;
-  publishProducts(true);  // empty grids tell consumers the old ones are gone
+  publishProducts(true, true);  // empty grids and markers tell consumers the old ones are gone
   res.success = true;
   res.message = "map cleared";
   return true;
