@@ -15,6 +15,17 @@ namespace {
 long cellIndex(double v, double origin, double r) {
   return static_cast<long>(std::floor((v - origin) / r + 0.5 + 1e-9));
 }
+// A grid of `spec` with every cell unexplored.
+ClassGrid unexploredGrid(const GridSpec& spec) {
+  ClassGrid g;
+  g.spec = spec;
+  g.classes.assign(spec.size(), -1);
+  g.explored.assign(spec.size(), 0);
+  g.sources.assign(spec.size(), 0);
+  g.probabilities.assign(3 * spec.size(), 0.0f);
+  return g;
+}
+
 }  // namespace
 
 GridSpec MobilityMap::exploredGridSpec() const {
@@ -35,12 +46,7 @@ GridSpec MobilityMap::exploredGridSpec() const {
 }
 
 ClassGrid MobilityMap::classGrid(const GridSpec& spec) const {
-  ClassGrid g;
-  g.spec = spec;
-  g.classes.assign(spec.size(), -1);
-  g.explored.assign(spec.size(), 0);
-  g.sources.assign(spec.size(), 0);
-  g.probabilities.assign(3 * spec.size(), 0.0f);
+  ClassGrid g = unexploredGrid(spec);
   if (spec.size() > 0) classCells(g, 0, 0, spec.width - 1, spec.height - 1);
   return g;
 }
@@ -138,12 +144,7 @@ const ClassGrid& MobilityMap::exploredClassGrid() {
   if (!spec.sameAs(grid_cache_.spec)) {
     // The explored extent grew (it never shrinks before a clear): move the cells over, the same
     // lattice, and leave the new ones unexplored until the changes below fill them.
-    ClassGrid g;
-    g.spec = spec;
-    g.classes.assign(spec.size(), -1);
-    g.explored.assign(spec.size(), 0);
-    g.sources.assign(spec.size(), 0);
-    g.probabilities.assign(3 * spec.size(), 0.0f);
+    ClassGrid g = unexploredGrid(spec);
     const GridSpec& o = grid_cache_.spec;
     const long dc = std::lround((o.origin_x - spec.origin_x) / spec.resolution);
     const long dr = std::lround((o.origin_y - spec.origin_y) / spec.resolution);
