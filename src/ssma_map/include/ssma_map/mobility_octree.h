@@ -98,11 +98,6 @@ struct ColumnBox {
     x0 = std::min(x0, kx), y0 = std::min(y0, ky);
     x1 = std::max(x1, kx + size - 1), y1 = std::max(y1, ky + size - 1);
   }
-  void add(const ColumnBox& o) {
-    if (o.empty()) return;
-    add(o.x0, o.y0, 1);
-    add(o.x1, o.y1, 1);
-  }
   bool operator==(const ColumnBox& o) const { return x0 == o.x0 && y0 == o.y0 && x1 == o.x1 && y1 == o.y1; }
 };
 
